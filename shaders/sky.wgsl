@@ -1,0 +1,44 @@
+// Sky: a full-screen triangle behind everything, with the sun's disc and glow.
+
+struct SkyOut {
+    @builtin(position) position: vec4<f32>,
+    @location(0) ndc: vec2<f32>,
+};
+
+@vertex
+fn vs_main(@builtin(vertex_index) index: u32) -> SkyOut {
+    // Vertices (-1,-1), (3,-1), (-1,3) cover the screen.
+    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
+    let ndc = uv * 2.0 - 1.0;
+    var out: SkyOut;
+    out.position = vec4<f32>(ndc, 0.0, 1.0);
+    out.ndc = ndc;
+    return out;
+}
+
+// cos of the sun's angular radius (0.27 degrees, drawn a little larger to stay visible).
+const SUN_DISC_COS: f32 = 0.99996;
+
+@fragment
+fn fs_main(in: SkyOut) -> @location(0) vec4<f32> {
+    // Any depth in (0, 1] lies on the view ray (reversed Z: 1 is the near plane).
+    let p = frame.inv_view_proj * vec4<f32>(in.ndc, 1.0, 1.0);
+    let dir = normalize(p.xyz / p.w);
+    let up = dir.z;
+    var radiance: vec3<f32>;
+    if (up >= 0.0) {
+        radiance = mix(frame.sky_horizon.rgb, frame.sky_zenith.rgb, pow(up, 0.45));
+    } else {
+        // Below the horizon (beyond the terrain): haze darkening towards the nadir.
+        radiance = frame.sky_horizon.rgb * mix(1.0, 0.55, smoothstep(0.0, 0.4, -up));
+    }
+    // clamp: a dot product of unit vectors can exceed 1 by rounding.
+    let mu = clamp(dot(dir, frame.sun_dir.xyz), -1.0, 1.0);
+    let toward = max(mu, 0.0);
+    let glow = 0.015 * pow(toward, 8.0) + 0.2 * pow(toward, 400.0);
+    radiance += frame.sun_irradiance.rgb * glow;
+    if (mu > SUN_DISC_COS && up > -0.01) {
+        radiance += frame.sun_irradiance.rgb * 50.0;
+    }
+    return vec4<f32>(tonemap(radiance), 1.0);
+}

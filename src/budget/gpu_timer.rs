@@ -1,0 +1,98 @@
+//! GPU time per pass from timestamp queries.
+
+use std::sync::mpsc;
+
+/// Most passes one frame can time.
+const MAX_PASSES: u32 = 16;
+
+/// Times render passes on the GPU: each pass gets a begin and an end timestamp.
+pub struct GpuTimer {
+    queries: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    names: Vec<&'static str>,
+    period_ns: f64,
+}
+
+impl GpuTimer {
+    /// A timer, or `None` when the device was created without `TIMESTAMP_QUERY`.
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Option<Self> {
+        if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return None;
+        }
+        let count = 2 * MAX_PASSES;
+        let bytes = u64::from(count) * 8;
+        let queries = device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("pass timestamps"),
+            ty: wgpu::QueryType::Timestamp,
+            count,
+        });
+        let buffer = |label, usage| {
+            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes, usage, mapped_at_creation: false })
+        };
+        Some(GpuTimer {
+            queries,
+            resolve: buffer("timestamp resolve", wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC),
+            readback: buffer("timestamp readback", wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+            names: Vec::new(),
+            period_ns: f64::from(queue.get_timestamp_period()),
+        })
+    }
+
+    /// Forgets the previous frame's passes.
+    pub fn begin_frame(&mut self) {
+        self.names.clear();
+    }
+
+    /// Timestamp writes for the next pass, which will be reported as `name`.
+    ///
+    /// # Panics
+    /// If more than 16 passes are timed in one frame (a programming error).
+    pub fn pass(&mut self, name: &'static str) -> wgpu::RenderPassTimestampWrites<'_> {
+        let index = self.names.len() as u32;
+        assert!(index < MAX_PASSES, "more than {MAX_PASSES} timed passes in one frame");
+        self.names.push(name);
+        wgpu::RenderPassTimestampWrites {
+            query_set: &self.queries,
+            beginning_of_pass_write_index: Some(2 * index),
+            end_of_pass_write_index: Some(2 * index + 1),
+        }
+    }
+
+    /// Records the copy of this frame's timestamps to the readback buffer.
+    pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
+        let n = 2 * self.names.len() as u32;
+        if n == 0 {
+            return;
+        }
+        encoder.resolve_query_set(&self.queries, 0..n, &self.resolve, 0);
+        encoder.copy_buffer_to_buffer(&self.resolve, 0, &self.readback, 0, u64::from(n) * 8);
+    }
+
+    /// Per-pass milliseconds of the last submitted frame, in pass order. Waits for the GPU.
+    pub fn read(&self, device: &wgpu::Device) -> Vec<(&'static str, f64)> {
+        let n = 2 * self.names.len() as u64;
+        if n == 0 {
+            return Vec::new();
+        }
+        let slice = self.readback.slice(..n * 8);
+        let (tx, rx) = mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        let mapped = device.poll(wgpu::PollType::wait_indefinitely()).is_ok() && matches!(rx.recv(), Ok(Ok(())));
+        if !mapped {
+            return self.names.iter().map(|&n| (n, 0.0)).collect();
+        }
+        let ticks: Vec<u64> = slice.get_mapped_range().map(|v| bytemuck::cast_slice(&v).to_vec()).unwrap_or_default();
+        self.readback.unmap();
+        self.names
+            .iter()
+            .enumerate()
+            .map(|(i, &name)| {
+                let (begin, end) = (ticks.get(2 * i).copied().unwrap_or(0), ticks.get(2 * i + 1).copied().unwrap_or(0));
+                (name, end.saturating_sub(begin) as f64 * self.period_ns * 1e-6)
+            })
+            .collect()
+    }
+}

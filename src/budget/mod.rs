@@ -1,0 +1,195 @@
+//! The frame budget: per-frame CPU, GPU and wall times, the summary, and `budget.json`.
+//!
+//! Absolute milliseconds depend on the machine; compare ratios measured in one run.
+
+mod gpu_timer;
+
+pub use gpu_timer::GpuTimer;
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The adapter a report was measured on.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct AdapterReport {
+    /// Adapter name, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
+    pub name: String,
+    /// Backend, e.g. "vulkan".
+    pub backend: String,
+    /// Driver name and version.
+    pub driver: String,
+}
+
+/// One frame's measurements.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FrameRecord {
+    /// Frame number k.
+    pub index: u64,
+    /// Simulation time k·dt, seconds.
+    pub sim_time_s: f64,
+    /// CPU time to update and encode the frame, ms.
+    pub cpu_ms: f64,
+    /// GPU time of all passes, ms (sum of `passes_ms`).
+    pub gpu_ms: f64,
+    /// Wall time from the start of the frame until the GPU finished it, ms.
+    pub wall_ms: f64,
+    /// GPU time per pass, ms.
+    pub passes_ms: BTreeMap<String, f64>,
+    /// Trees drawn.
+    pub trees_drawn: u64,
+    /// Terrain triangles submitted.
+    pub terrain_triangles: u64,
+    /// Whether `wall_ms` exceeded the budget.
+    pub over_budget: bool,
+}
+
+impl FrameRecord {
+    /// The costliest part of the frame: the slowest GPU pass, or "cpu" if encoding took longer.
+    pub fn costliest(&self) -> (&str, f64) {
+        self.passes_ms
+            .iter()
+            .map(|(k, &v)| (k.as_str(), v))
+            .chain(std::iter::once(("cpu", self.cpu_ms)))
+            .fold(("cpu", f64::MIN), |best, x| if x.1 > best.1 { x } else { best })
+    }
+}
+
+/// Statistics of the frames' wall times.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    /// Frames measured.
+    pub frames: usize,
+    /// Mean wall time, ms.
+    pub mean_ms: f64,
+    /// Median wall time (nearest rank), ms.
+    pub p50_ms: f64,
+    /// 95th percentile, ms.
+    pub p95_ms: f64,
+    /// 99th percentile, ms.
+    pub p99_ms: f64,
+    /// Slowest frame, ms.
+    pub max_ms: f64,
+    /// Frames over budget.
+    pub over_budget_frames: usize,
+}
+
+/// Nearest-rank percentile `p` (0–100] of sorted values; 0 for none.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+impl Summary {
+    /// Summary of `frames`.
+    pub fn of(frames: &[FrameRecord]) -> Self {
+        let mut wall: Vec<f64> = frames.iter().map(|f| f.wall_ms).collect();
+        wall.sort_by(f64::total_cmp);
+        let mean = if wall.is_empty() { 0.0 } else { wall.iter().sum::<f64>() / wall.len() as f64 };
+        Summary {
+            frames: frames.len(),
+            mean_ms: mean,
+            p50_ms: percentile(&wall, 50.0),
+            p95_ms: percentile(&wall, 95.0),
+            p99_ms: percentile(&wall, 99.0),
+            max_ms: wall.last().copied().unwrap_or(0.0),
+            over_budget_frames: frames.iter().filter(|f| f.over_budget).count(),
+        }
+    }
+}
+
+/// The content of `budget.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BudgetReport {
+    /// Where it was measured.
+    pub adapter: AdapterReport,
+    /// Scenario name.
+    pub scenario: String,
+    /// Image size [w, h].
+    pub size: [u32; 2],
+    /// How trees were drawn ("none" while the scene has no trees).
+    pub trees_mode: String,
+    /// Fixed timestep, s.
+    pub dt_s: f64,
+    /// Budget per frame, ms.
+    pub budget_ms: f64,
+    /// Every frame.
+    pub frames: Vec<FrameRecord>,
+    /// Statistics over the frames.
+    pub summary: Summary,
+}
+
+impl BudgetReport {
+    /// The one-paragraph summary the command line prints.
+    pub fn summary_text(&self) -> String {
+        let s = &self.summary;
+        let mean_gpu = self.frames.iter().map(|f| f.gpu_ms).sum::<f64>() / self.frames.len().max(1) as f64;
+        format!(
+            "budget {b:.2} ms ({fps:.0} fps) on {a} ({be}), {w}×{h}: {n} frames, frame time p50 {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms, mean GPU {gpu:.2} ms; {o} of {n} frames over budget",
+            b = self.budget_ms,
+            fps = 1000.0 / self.budget_ms,
+            a = self.adapter.name,
+            be = self.adapter.backend,
+            w = self.size[0],
+            h = self.size[1],
+            n = s.frames,
+            p50 = s.p50_ms,
+            p95 = s.p95_ms,
+            p99 = s.p99_ms,
+            max = s.max_ms,
+            gpu = mean_gpu,
+            o = s.over_budget_frames,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(wall_ms: f64, budget: f64) -> FrameRecord {
+        FrameRecord {
+            index: 0,
+            sim_time_s: 0.0,
+            cpu_ms: 1.0,
+            gpu_ms: 2.0,
+            wall_ms,
+            passes_ms: BTreeMap::from([("sky".into(), 0.5), ("terrain".into(), 1.5)]),
+            trees_drawn: 0,
+            terrain_triangles: 0,
+            over_budget: wall_ms > budget,
+        }
+    }
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 50.0), 50.0);
+        assert_eq!(percentile(&v, 95.0), 95.0);
+        assert_eq!(percentile(&v, 99.0), 99.0);
+        assert_eq!(percentile(&v, 100.0), 100.0);
+        assert_eq!(percentile(&[7.0], 50.0), 7.0);
+        assert_eq!(percentile(&[], 50.0), 0.0);
+    }
+
+    #[test]
+    fn summary_counts_frames_over_budget() {
+        let frames: Vec<_> = [10.0, 20.0, 15.0, 30.0].iter().map(|&w| frame(w, 16.67)).collect();
+        let s = Summary::of(&frames);
+        assert_eq!(s.frames, 4);
+        assert_eq!(s.over_budget_frames, 2);
+        assert_eq!(s.max_ms, 30.0);
+        assert_eq!(s.p50_ms, 15.0);
+        assert!((s.mean_ms - 18.75).abs() < 1e-12);
+    }
+
+    #[test]
+    fn costliest_part_is_the_slowest_pass_or_the_cpu() {
+        let mut f = frame(5.0, 16.67);
+        assert_eq!(f.costliest(), ("terrain", 1.5));
+        f.cpu_ms = 3.0;
+        assert_eq!(f.costliest(), ("cpu", 3.0));
+    }
+}

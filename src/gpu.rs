@@ -1,0 +1,119 @@
+//! A headless GPU context for sylva's own hosts (the command line, tests). Library users bring
+//! their own device instead.
+//!
+//! Vulkan is preferred (lavapipe on machines without a GPU), then whatever else wgpu offers.
+//! `--adapter` or `SYLVA_ADAPTER` picks an adapter by a part of its name or by backend.
+
+use crate::budget::AdapterReport;
+
+/// Environment variable that picks an adapter, like `--adapter`.
+pub const ADAPTER_ENV: &str = "SYLVA_ADAPTER";
+
+/// Why no GPU context could be made.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    /// wgpu found no adapter at all.
+    #[error(
+        "no usable GPU adapter: wgpu found none. Install a Vulkan driver; without a GPU, Mesa's \
+         software rasteriser lavapipe works (Debian/Ubuntu: apt-get install mesa-vulkan-drivers)"
+    )]
+    NoAdapter,
+    /// No adapter matched the requested name or backend.
+    #[error("no GPU adapter matches {wanted:?}; available: {available}")]
+    NoMatch {
+        /// What `--adapter` or `SYLVA_ADAPTER` asked for.
+        wanted: String,
+        /// The adapters found, one description each.
+        available: String,
+    },
+    /// The adapter refused to create a device.
+    #[error("the GPU adapter {adapter} could not create a device: {message}")]
+    Device {
+        /// The adapter's name.
+        adapter: String,
+        /// What wgpu said.
+        message: String,
+    },
+}
+
+/// A device of sylva's own, with what was chosen.
+pub struct GpuContext {
+    /// The adapter in use.
+    pub adapter: wgpu::Adapter,
+    /// Its device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Name, backend and driver, as reports print them.
+    pub info: AdapterReport,
+}
+
+fn describe(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
+}
+
+/// Preference order when nothing is requested: Vulkan first, then real GPUs before software.
+fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
+    let backend = u8::from(info.backend != wgpu::Backend::Vulkan);
+    let device = match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    };
+    (backend, device)
+}
+
+fn matches(info: &wgpu::AdapterInfo, wanted: &str) -> bool {
+    let wanted = wanted.to_lowercase();
+    info.name.to_lowercase().contains(&wanted) || format!("{:?}", info.backend).to_lowercase() == wanted
+}
+
+/// Creates a headless device. `wanted` (or else `SYLVA_ADAPTER`) names an adapter by part of
+/// its name or by backend ("vulkan", "gl").
+pub fn create_headless(wanted: Option<&str>) -> Result<GpuContext, GpuError> {
+    let env = std::env::var(ADAPTER_ENV).ok().filter(|s| !s.is_empty());
+    let wanted = wanted.map(str::to_owned).or(env);
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN | wgpu::Backends::GL,
+        ..wgpu::InstanceDescriptor::new_without_display_handle_from_env()
+    });
+    let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+    let wants_other = wanted.as_deref().is_some_and(|w| !w.eq_ignore_ascii_case("vulkan"));
+    if adapters.is_empty() || wants_other {
+        adapters.extend(pollster::block_on(instance.enumerate_adapters(wgpu::Backends::GL)));
+    }
+    if adapters.is_empty() {
+        return Err(GpuError::NoAdapter);
+    }
+    adapters.sort_by_key(|a| rank(&a.get_info()));
+    let adapter = match &wanted {
+        Some(w) => {
+            let found = adapters.iter().position(|a| matches(&a.get_info(), w));
+            let Some(i) = found else {
+                let available = adapters.iter().map(|a| describe(&a.get_info())).collect::<Vec<_>>().join("; ");
+                return Err(GpuError::NoMatch { wanted: w.clone(), available });
+            };
+            adapters.swap_remove(i)
+        }
+        None => adapters.swap_remove(0),
+    };
+    let info = adapter.get_info();
+    // Timestamps give per-pass GPU times; everything else sylva needs is core WebGPU.
+    let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("sylva"),
+        required_features: features,
+        required_limits: adapter.limits(),
+        ..Default::default()
+    }))
+    .map_err(|e| GpuError::Device { adapter: info.name.clone(), message: e.to_string() })?;
+    let report = AdapterReport {
+        name: info.name.clone(),
+        backend: format!("{:?}", info.backend).to_lowercase(),
+        driver: format!("{} {}", info.driver, info.driver_info).trim().to_owned(),
+    };
+    tracing::info!("adapter: {}, driver {}", describe(&info), report.driver);
+    Ok(GpuContext { adapter, device, queue, info: report })
+}

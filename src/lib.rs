@@ -1,0 +1,19 @@
+//! sylva: real-time forest rendering for flight simulators.
+//!
+//! Data flows one way: a [`scenario::Scenario`] (RON, validated) becomes a [`scene::Scene`]
+//! (loaded terrain, sun and camera paths), from which the [`render::Renderer`] draws frames
+//! described by a [`render::FrameInput`], on a device the host owns.
+
+pub mod app;
+pub mod budget;
+pub mod camera;
+pub mod gpu;
+pub mod lighting;
+pub mod render;
+pub mod scenario;
+pub mod scene;
+pub mod sun;
+pub mod terrain;
+
+pub use render::{FrameInput, RenderTargets, Renderer};
+pub use scene::Scene;

@@ -1,0 +1,180 @@
+//! Sun and sky light reaching the ground, on the CPU.
+//!
+//! A clear-sky model small enough to evaluate once per frame: the sun's irradiance is the solar
+//! constant attenuated by the atmosphere along the sun's air mass (Kasten & Young 1989), and the
+//! sky's irradiance and colours follow the sun's elevation through twilight. Units are
+//! relative (the sun above the atmosphere is 1 per channel). The shaders receive these values
+//! as uniforms and apply the same terrain shading as [`shade_terrain`], which tests use as the
+//! known answer for GPU renders.
+
+use crate::sun::SunPosition;
+use glam::Vec3;
+
+/// Zenith optical depth per channel (R, G, B): Rayleigh scattering, strongest in blue, plus
+/// a little aerosol. It makes the low sun orange and the sky blue.
+pub const ZENITH_OPTICAL_DEPTH: Vec3 = Vec3::new(0.14, 0.23, 0.42);
+/// Exposure applied before tone mapping, times the scenario's exposure.
+pub const BASE_EXPOSURE: f32 = 10.0;
+
+/// The light of one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lighting {
+    /// Unit vector towards the sun (x east, y north, z up).
+    pub sun_dir: Vec3,
+    /// Irradiance of the sun on a surface facing it, after the atmosphere.
+    pub sun_irradiance: Vec3,
+    /// Irradiance of the whole sky on a horizontal surface.
+    pub sky_irradiance: Vec3,
+    /// Sky radiance straight up.
+    pub sky_zenith: Vec3,
+    /// Sky radiance at the horizon; also the colour of distant haze.
+    pub sky_horizon: Vec3,
+}
+
+fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Relative optical air mass at an elevation in degrees (Kasten & Young 1989). Finite at and
+/// below the horizon, where it is held at its horizon value (≈ 38).
+pub fn air_mass(elevation_deg: f64) -> f64 {
+    let e = elevation_deg.max(0.0);
+    1.0 / (e.to_radians().sin() + 0.50572 * (e + 6.07995).powf(-1.6364))
+}
+
+/// The light for a sun position.
+pub fn lighting(sun: &SunPosition) -> Lighting {
+    let e = sun.elevation_deg;
+    // The disc sets over about a degree around the apparent horizon.
+    let above = smoothstep(-1.0, 0.5, e) as f32;
+    let transmittance = (-ZENITH_OPTICAL_DEPTH * air_mass(e) as f32).exp();
+    let sun_irradiance = transmittance * above;
+    // Daylight grows like √sin(e) and fades through civil twilight (down to −6°, then night).
+    let day = (smoothstep(-7.0, 0.0, e) * (0.08 + 0.92 * e.max(0.0).to_radians().sin().sqrt())) as f32;
+    let low_sun = (1.0 - smoothstep(0.0, 20.0, e)) as f32;
+    let night = Vec3::new(0.002, 0.003, 0.006);
+    let sky_irradiance = Vec3::new(0.13, 0.17, 0.26) * day + night;
+    // Radiances: a uniform sky of radiance L gives irradiance πL; the horizon is brighter
+    // than the zenith, and warm when the sun is low.
+    let sky_zenith = Vec3::new(0.022, 0.042, 0.095) * day + night;
+    let horizon_tint = Vec3::new(0.070, 0.077, 0.090).lerp(Vec3::new(0.085, 0.060, 0.045), low_sun);
+    let sky_horizon = horizon_tint * day + night;
+    Lighting {
+        sun_dir: sun.direction().as_vec3(),
+        sun_irradiance,
+        sky_irradiance,
+        sky_zenith,
+        sky_horizon,
+    }
+}
+
+/// Ground colour by relative altitude (0 at the scenario's minimum height, 1 at its maximum)
+/// and slope: meadow in the valleys, forest on the hillsides, dry rock on high ground and on
+/// slopes steeper than about 35°. Keep in sync with `terrain_albedo` in terrain.wgsl.
+pub fn terrain_albedo(altitude: f32, slope_cos: f32) -> Vec3 {
+    let meadow = Vec3::new(0.11, 0.15, 0.06);
+    let forest = Vec3::new(0.055, 0.085, 0.04);
+    let high = Vec3::new(0.16, 0.15, 0.11);
+    let rock = Vec3::new(0.20, 0.19, 0.17);
+    let a = altitude.clamp(0.0, 1.0);
+    let by_altitude = if a < 0.4 {
+        meadow.lerp(forest, a / 0.4)
+    } else {
+        forest.lerp(high, (a - 0.4) / 0.6)
+    };
+    // slope_cos = n·z: 0.82 ≈ 35°, 0.64 ≈ 50°.
+    let t = ((0.82 - slope_cos) / (0.82 - 0.64)).clamp(0.0, 1.0);
+    by_altitude.lerp(rock, t * t * (3.0 - 2.0 * t))
+}
+
+/// Radiance leaving Lambertian ground of albedo `albedo` and normal `n` (albedo · E / π):
+/// the sun by n·l, and the sky seen by a tilted surface, (1 + n·z)/2 of the horizontal sky
+/// irradiance.
+pub fn shade_terrain(light: &Lighting, n: Vec3, albedo: Vec3) -> Vec3 {
+    let sun = light.sun_irradiance * n.dot(light.sun_dir).max(0.0);
+    let sky = light.sky_irradiance * (0.5 * (1.0 + n.z));
+    albedo * (sun + sky) / std::f32::consts::PI
+}
+
+/// Haze along a view ray of `distance` metres (Koschmieder: contrast falls to 2% at the
+/// visibility distance).
+pub fn apply_haze(light: &Lighting, radiance: Vec3, distance: f32, visibility_m: f32) -> Vec3 {
+    let t = (-distance * 3.912 / visibility_m).exp();
+    radiance * t + light.sky_horizon * (1.0 - t)
+}
+
+/// Tone mapping to display-linear [0, 1): 1 − exp(−exposure · x).
+pub fn tonemap(radiance: Vec3, exposure: f32) -> Vec3 {
+    Vec3::ONE - (-radiance * exposure).exp()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(elevation_deg: f64) -> Lighting {
+        lighting(&SunPosition { azimuth_deg: 180.0, elevation_deg })
+    }
+
+    #[test]
+    fn zenith_sun_is_attenuated_by_one_air_mass() {
+        let l = at(90.0);
+        assert!((air_mass(90.0) - 1.0).abs() < 1e-3);
+        let want = (-ZENITH_OPTICAL_DEPTH).exp();
+        assert!((l.sun_irradiance - want).abs().max_element() < 2e-3, "{}", l.sun_irradiance);
+    }
+
+    #[test]
+    fn low_sun_is_redder_and_dimmer() {
+        let (high, low) = (at(60.0), at(3.0));
+        assert!(low.sun_irradiance.length() < high.sun_irradiance.length());
+        let ratio = |v: Vec3| v.x / v.z;
+        assert!(ratio(low.sun_irradiance) > ratio(high.sun_irradiance) * 2.0);
+    }
+
+    #[test]
+    fn below_the_horizon_there_is_no_sun_and_everything_is_finite() {
+        for e in [-90.0, -18.0, -6.0, -1.0, -0.833, 0.0, 1e-12, 89.9999, 90.0] {
+            let l = at(e);
+            for v in [l.sun_irradiance, l.sky_irradiance, l.sky_zenith, l.sky_horizon] {
+                assert!(v.is_finite() && v.min_element() >= 0.0, "elevation {e}: {v}");
+            }
+        }
+        assert_eq!(at(-2.0).sun_irradiance, Vec3::ZERO);
+        assert!(at(-3.0).sky_irradiance.length() > at(-10.0).sky_irradiance.length());
+    }
+
+    #[test]
+    fn flat_ground_under_a_known_sun_gets_the_known_radiance() {
+        // Sun at 30°: n·l = sin 30° = 0.5; a flat surface sees the whole sky.
+        let l = at(30.0);
+        let albedo = Vec3::splat(0.2);
+        let got = shade_terrain(&l, Vec3::Z, albedo);
+        let want = albedo * (l.sun_irradiance * 0.5 + l.sky_irradiance) / std::f32::consts::PI;
+        assert!((got - want).abs().max_element() < 1e-6);
+    }
+
+    #[test]
+    fn a_vertical_wall_sees_half_the_sky_and_no_sun_from_behind() {
+        let l = at(20.0); // sun due south: direction has y < 0
+        let facing_north = shade_terrain(&l, Vec3::Y, Vec3::ONE);
+        let want = l.sky_irradiance * 0.5 / std::f32::consts::PI;
+        assert!((facing_north - want).abs().max_element() < 1e-6);
+    }
+
+    #[test]
+    fn haze_tends_to_the_horizon_colour() {
+        let l = at(40.0);
+        assert_eq!(apply_haze(&l, Vec3::ONE, 0.0, 1000.0), Vec3::ONE);
+        let far = apply_haze(&l, Vec3::ONE, 1.0e6, 1000.0);
+        assert!((far - l.sky_horizon).abs().max_element() < 1e-6);
+    }
+
+    #[test]
+    fn steep_slopes_are_rock() {
+        let rock = terrain_albedo(0.2, 0.3);
+        assert!((rock - Vec3::new(0.20, 0.19, 0.17)).abs().max_element() < 1e-6);
+        assert!(terrain_albedo(f32::NAN.max(0.0), 1.0).is_finite());
+    }
+}

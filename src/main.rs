@@ -1,0 +1,157 @@
+//! The `sylva` command line: one host of the library. `anyhow` lives only here.
+//!
+//! Exit codes: 0 ok; 2 the input is wrong (scenario, referenced file, flag); 3 no usable GPU
+//! adapter; 1 anything else.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use sylva::app::fly::{fly, FlyOptions};
+use sylva::gpu::{self, GpuError};
+use sylva::scenario::{self, ScenarioError};
+use sylva::scene::{Scene, SceneError};
+
+#[derive(Parser)]
+#[command(name = "sylva", version, about = "Real-time forest rendering for flight simulators")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scenario's flythrough headless at its fixed timestep: PNG frames and budget.json.
+    Fly {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// Output folder [default: out/<scenario name>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Render only the first N frames.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        frames: Option<u64>,
+        /// Image size WxH, overriding the scenario's (e.g. 640x360).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<(u32, u32)>,
+        /// Do not write PNG frames (budget.json is still written).
+        #[arg(long)]
+        no_png: bool,
+        /// GPU adapter: part of its name, or a backend ("vulkan", "gl"). Also SYLVA_ADAPTER.
+        #[arg(long)]
+        adapter: Option<String>,
+    },
+    /// Load and validate a scenario and print what it contains.
+    Check {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+    },
+    /// Print the sun's elevation and azimuth (degrees, azimuth clockwise from north).
+    Sun {
+        /// Latitude, degrees north.
+        #[arg(long, allow_negative_numbers = true, value_parser = parse_latitude)]
+        lat: f64,
+        /// Longitude, degrees east.
+        #[arg(long, allow_negative_numbers = true, value_parser = parse_longitude)]
+        lon: f64,
+        /// UTC time, RFC 3339 (e.g. 2026-06-21T17:00:00Z).
+        #[arg(long, value_parser = scenario::parse_utc)]
+        utc: time::OffsetDateTime,
+    },
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH such as 640x360, got {s:?}"))?;
+    let side = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("{v:?} is not a pixel count: {e}"));
+    scenario::check_image_size(side(w)?, side(h)?)
+}
+
+fn parse_degrees(s: &str, limit: f64) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    if !v.is_finite() || v.abs() > limit {
+        return Err(format!("must be a finite number of degrees in [-{limit}, {limit}], got {s}"));
+    }
+    Ok(v)
+}
+
+fn parse_latitude(s: &str) -> Result<f64, String> {
+    parse_degrees(s, 90.0)
+}
+
+fn parse_longitude(s: &str) -> Result<f64, String> {
+    parse_degrees(s, 180.0)
+}
+
+/// Loads a scenario and builds its scene: every input error surfaces here.
+fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
+    let scenario = scenario::load_file(path)?;
+    let scene = Scene::build(&scenario).map_err(|e| anyhow::Error::new(e).context(path.display().to_string()))?;
+    Ok((scenario, scene))
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Fly { scenario, out, frames, size, no_png, adapter } => {
+            let (_, scene) = load_scene(&scenario)?;
+            let ctx = gpu::create_headless(adapter.as_deref())?;
+            println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
+            let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name));
+            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true };
+            let report = fly(&ctx, &scene, &opts).context("flythrough failed")?;
+            println!("{}", report.summary_text());
+            println!("wrote {} frames and budget.json to {}", if no_png { 0 } else { report.frames.len() }, out_dir.display());
+        }
+        Command::Check { scenario } => {
+            let (scenario, scene) = load_scene(&scenario)?;
+            println!("{}", scenario.summary());
+            let hm = &scene.terrain.heightmap;
+            let (lo, hi) = hm.height_bounds();
+            println!(
+                "  heightmap {}×{} samples, {:.1} × {:.1} m apart, heights {lo:.1}..{hi:.1} m, {} chunks",
+                hm.width,
+                hm.height,
+                hm.spacing.x,
+                hm.spacing.y,
+                scene.terrain.chunks.chunks_x * scene.terrain.chunks.chunks_y
+            );
+            println!("ok");
+        }
+        Command::Sun { lat, lon, utc } => {
+            let p = sylva::sun::solar_position(lat, lon, utc);
+            println!("elevation_deg: {:.4}", p.elevation_deg);
+            println!("azimuth_deg: {:.4}", p.azimuth_deg);
+        }
+    }
+    Ok(())
+}
+
+/// Exit code for an error: input errors 2, no adapter 3, else 1.
+fn exit_code(err: &anyhow::Error) -> u8 {
+    for cause in err.chain() {
+        if cause.is::<ScenarioError>() || cause.is::<SceneError>() {
+            return 2;
+        }
+        if cause.is::<GpuError>() {
+            return 3;
+        }
+    }
+    1
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::from(exit_code(&err))
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! `Renderer`: draws a scene into the host's targets, on the host's device.
+//!
+//! The renderer owns pipelines and GPU resources but never the device or the queue: a
+//! simulator hands in its own, and the command line is just one more host. Everything a frame
+//! depends on arrives in a [`FrameInput`]; nothing here reads a clock or a file.
+
+mod shaders;
+mod sky;
+mod terrain;
+mod uniforms;
+
+pub use shaders::all as shader_sources;
+pub use terrain::TerrainStats;
+pub use uniforms::{FrameUniforms, NEAR_M};
+
+use crate::budget::GpuTimer;
+use crate::camera::CameraPose;
+use crate::scene::Scene;
+use crate::scenario::RenderDesc;
+use crate::sun::SunPosition;
+use std::fmt;
+
+/// Depth format the renderer expects of the host's depth target (reversed Z: clear to 0).
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Everything one frame depends on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameInput {
+    /// Camera pose, f64 world coordinates.
+    pub camera: CameraPose,
+    /// Vertical field of view, degrees.
+    pub fov_y_deg: f64,
+    /// Simulation time, seconds.
+    pub sim_time_s: f64,
+    /// The sun.
+    pub sun: SunPosition,
+}
+
+/// The host's targets for one frame.
+pub struct RenderTargets<'a> {
+    /// Colour target, of the format the renderer was created for.
+    pub color: &'a wgpu::TextureView,
+    /// Depth target, [`DEPTH_FORMAT`], same size.
+    pub depth: &'a wgpu::TextureView,
+    /// Size of both, pixels.
+    pub size: (u32, u32),
+}
+
+/// The passes a scene needs, in order, with why others are absent. Passes the scene does not
+/// need are not created.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RenderPlan {
+    /// Pass names in recording order; these are the names in `budget.json`.
+    pub passes: Vec<&'static str>,
+    /// One line per pass or resource left out, and why.
+    pub omitted: Vec<String>,
+    /// Terrain resources: heightmap samples, chunks, levels of detail.
+    pub terrain: String,
+}
+
+impl fmt::Display for RenderPlan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "render plan: {} | terrain {}", self.passes.join(" → "), self.terrain)?;
+        for o in &self.omitted {
+            write!(f, " | {o}")?;
+        }
+        Ok(())
+    }
+}
+
+/// What a frame drew.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameStats {
+    /// Terrain chunks and triangles.
+    pub terrain: TerrainStats,
+}
+
+/// Draws scenes on a host's device.
+pub struct Renderer {
+    frame_buffer: wgpu::Buffer,
+    frame_bind_group: wgpu::BindGroup,
+    sky: sky::SkyPass,
+    terrain: terrain::TerrainPass,
+    settings: RenderDesc,
+    plan: RenderPlan,
+}
+
+impl Renderer {
+    /// Uploads `scene` and builds the pipelines its plan needs, for colour targets of
+    /// `color_format`.
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, color_format: wgpu::TextureFormat) -> Self {
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("frame"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame uniforms"),
+            size: std::mem::size_of::<FrameUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("frame"),
+            layout: &frame_layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() }],
+        });
+        let sky = sky::SkyPass::new(device, &frame_layout, color_format);
+        let terrain = terrain::TerrainPass::new(
+            device,
+            queue,
+            &frame_layout,
+            color_format,
+            &scene.terrain,
+            scene.height_range_m,
+        );
+        let plan = Self::plan_for(scene);
+        tracing::info!("{plan}");
+        Renderer { frame_buffer, frame_bind_group, sky, terrain, settings: scene.render.clone(), plan }
+    }
+
+    fn plan_for(scene: &Scene) -> RenderPlan {
+        let hm = &scene.terrain.heightmap;
+        let chunks = &scene.terrain.chunks;
+        RenderPlan {
+            passes: vec!["sky", "terrain"],
+            omitted: vec![
+                "no forest pass: the scenario declares no tree species".into(),
+                "no shadow pass: nothing casts shadows without trees".into(),
+            ],
+            terrain: format!(
+                "{}×{} samples, {}×{} chunks of {} cells, {} levels of detail",
+                hm.width,
+                hm.height,
+                chunks.chunks_x,
+                chunks.chunks_y,
+                chunks.chunk_cells,
+                chunks.lod_count()
+            ),
+        }
+    }
+
+    /// The passes this renderer records, and what it left out.
+    pub fn plan(&self) -> &RenderPlan {
+        &self.plan
+    }
+
+    /// Replaces the view settings (draw distance, haze, exposure…); no GPU work.
+    pub fn set_settings(&mut self, settings: RenderDesc) {
+        self.settings = settings;
+    }
+
+    /// Records one frame of `scene` into `encoder`. With a `timer`, each pass is timed on the
+    /// GPU under its plan name.
+    pub fn render(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        scene: &Scene,
+        input: &FrameInput,
+        targets: &RenderTargets<'_>,
+        mut timer: Option<&mut GpuTimer>,
+    ) -> FrameStats {
+        let uniforms = FrameUniforms::new(input, &self.settings, targets.size);
+        queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
+        let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, targets.size);
+        let sky_writes = timer.as_deref_mut().map(|t| t.pass("sky"));
+        self.sky.record(encoder, targets.color, &self.frame_bind_group, sky_writes);
+        let terrain_writes = timer.as_deref_mut().map(|t| t.pass("terrain"));
+        self.terrain.record(encoder, targets.color, targets.depth, &self.frame_bind_group, terrain_writes);
+        FrameStats { terrain }
+    }
+}

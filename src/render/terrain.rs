@@ -1,0 +1,301 @@
+//! The terrain pass: heightmap textures, one template mesh per level of detail, and the chunks
+//! of the frame drawn instanced, each at its level.
+
+use super::{shaders, uniforms, FrameInput, DEPTH_FORMAT};
+use crate::scenario::RenderDesc;
+use crate::terrain::{Frustum, Terrain};
+use bytemuck::{Pod, Zeroable};
+use glam::DVec2;
+use wgpu::util::DeviceExt;
+
+/// Keep in sync with `TerrainParams` in shaders/terrain.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct TerrainUniforms {
+    spacing: [f32; 2],
+    grid_size: [u32; 2],
+    height_min: f32,
+    height_inv_range: f32,
+    _pad: [f32; 2],
+}
+
+/// Per-instance data of one chunk; matches `TerrainIn` locations 1–3.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct ChunkInstance {
+    rel_origin: [f32; 2],
+    cell_origin: [u32; 2],
+    skirt_depth: f32,
+}
+
+struct LodMesh {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    index_count: u32,
+}
+
+/// Terrain pipeline and GPU resources.
+pub struct TerrainPass {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+    lods: Vec<LodMesh>,
+    instances: wgpu::Buffer,
+    /// Instance range of each level of detail in this frame's instance buffer.
+    draws: Vec<(u32, std::ops::Range<u32>)>,
+}
+
+/// What the terrain pass drew in a frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TerrainStats {
+    /// Chunks drawn.
+    pub chunks: u32,
+    /// Triangles submitted, skirts included.
+    pub triangles: u64,
+}
+
+impl TerrainPass {
+    /// Uploads `terrain` (heights, normals, templates) and builds the pipeline. `height_range`
+    /// is the scenario's (min, max), which the shading maps to relative altitude.
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        frame_layout: &wgpu::BindGroupLayout,
+        format: wgpu::TextureFormat,
+        terrain: &Terrain,
+        height_range: (f64, f64),
+    ) -> Self {
+        let hm = &terrain.heightmap;
+        let size = wgpu::Extent3d { width: hm.width as u32, height: hm.height as u32, depth_or_array_layers: 1 };
+        let texture = |label, format, data: &[u8], bytes_per_texel: u32| {
+            let t = device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            });
+            queue.write_texture(
+                t.as_image_copy(),
+                data,
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(size.width * bytes_per_texel), rows_per_image: None },
+                size,
+            );
+            t.create_view(&Default::default())
+        };
+        let heights = texture("terrain heights", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&hm.heights), 4);
+        let snorm = |v: f32| (v.clamp(-1.0, 1.0) * 127.0).round() as i8;
+        let normal_texels: Vec<i8> = hm.normals().iter().flat_map(|n| [snorm(n.x), snorm(n.y), snorm(n.z), 0]).collect();
+        let normals = texture("terrain normals", wgpu::TextureFormat::Rgba8Snorm, bytemuck::cast_slice(&normal_texels), 4);
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("terrain normals"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let range = height_range.1 - height_range.0;
+        let params = TerrainUniforms {
+            spacing: hm.spacing.as_vec2().to_array(),
+            grid_size: [hm.width as u32, hm.height as u32],
+            height_min: height_range.0 as f32,
+            height_inv_range: if range > 1e-6 { (1.0 / range) as f32 } else { 0.0 },
+            _pad: [0.0; 2],
+        };
+        let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("terrain params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty,
+            count: None,
+        };
+        let texture_ty = |filterable| wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("terrain"),
+            entries: &[
+                entry(0, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
+                entry(1, texture_ty(false)),
+                entry(2, texture_ty(true)),
+                entry(3, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
+            ],
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("terrain"),
+            layout: &layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&heights) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&normals) },
+                wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&sampler) },
+            ],
+        });
+        let lods = (0..terrain.chunks.lod_count())
+            .map(|lod| {
+                let (v, i) = terrain.chunks.template(lod);
+                let buffer = |label, contents: &[u8], usage| {
+                    device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+                };
+                LodMesh {
+                    vertices: buffer("terrain template vertices", bytemuck::cast_slice(&v), wgpu::BufferUsages::VERTEX),
+                    indices: buffer("terrain template indices", bytemuck::cast_slice(&i), wgpu::BufferUsages::INDEX),
+                    index_count: i.len() as u32,
+                }
+            })
+            .collect();
+        let chunk_count = u64::from(terrain.chunks.chunks_x * terrain.chunks.chunks_y);
+        let instances = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("terrain chunk instances"),
+            size: chunk_count * std::mem::size_of::<ChunkInstance>() as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let pipeline = Self::pipeline(device, frame_layout, &layout, format);
+        TerrainPass { pipeline, bind_group, lods, instances, draws: Vec::new() }
+    }
+
+    fn pipeline(
+        device: &wgpu::Device,
+        frame_layout: &wgpu::BindGroupLayout,
+        terrain_layout: &wgpu::BindGroupLayout,
+        format: wgpu::TextureFormat,
+    ) -> wgpu::RenderPipeline {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("terrain"),
+            source: wgpu::ShaderSource::Wgsl(shaders::terrain().into()),
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("terrain"),
+            bind_group_layouts: &[Some(frame_layout), Some(terrain_layout)],
+            immediate_size: 0,
+        });
+        let template = [wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x3, offset: 0, shader_location: 0 }];
+        let instance = wgpu::vertex_attr_array![1 => Float32x2, 2 => Uint32x2, 3 => Float32];
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("terrain"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[
+                    Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &template }),
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<ChunkInstance>() as u64,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &instance,
+                    }),
+                ],
+            },
+            // No culling: skirts are seen from either side.
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Greater),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(format.into())],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    }
+
+    /// Chooses this frame's chunks and their levels, and uploads their instances.
+    pub fn prepare(
+        &mut self,
+        queue: &wgpu::Queue,
+        terrain: &Terrain,
+        input: &FrameInput,
+        settings: &RenderDesc,
+        size: (u32, u32),
+    ) -> TerrainStats {
+        let hm = &terrain.heightmap;
+        let aspect = f64::from(size.0) / f64::from(size.1);
+        let frustum = Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, settings.draw_distance_m));
+        let eye = input.camera.position;
+        let mut selected = terrain.chunks.select(hm, eye, &frustum, settings.draw_distance_m, settings.lod_distance_m);
+        selected.sort_by_key(|d| (d.lod, d.chunk.1, d.chunk.0));
+        let cells = terrain.chunks.chunk_cells;
+        let instances: Vec<ChunkInstance> = selected
+            .iter()
+            .map(|d| {
+                let cell = (d.chunk.0 * cells, d.chunk.1 * cells);
+                // f64 subtraction first: only the small camera-relative offset reaches f32.
+                let corner = hm.origin + DVec2::new(f64::from(cell.0), f64::from(cell.1)) * hm.spacing;
+                let rel = corner - eye.truncate();
+                ChunkInstance {
+                    rel_origin: rel.as_vec2().to_array(),
+                    cell_origin: [cell.0, cell.1],
+                    skirt_depth: terrain.chunks.skirt_depth(d.chunk.0, d.chunk.1),
+                }
+            })
+            .collect();
+        queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&instances));
+        self.draws.clear();
+        let mut stats = TerrainStats { chunks: selected.len() as u32, triangles: 0 };
+        let mut start = 0usize;
+        while start < selected.len() {
+            let lod = selected[start].lod;
+            let end = start + selected[start..].iter().take_while(|d| d.lod == lod).count();
+            self.draws.push((lod, start as u32..end as u32));
+            stats.triangles += u64::from(self.lods[lod as usize].index_count / 3) * (end - start) as u64;
+            start = end;
+        }
+        stats
+    }
+
+    /// Records the pass: loads `color` (the sky), clears `depth`, draws the prepared chunks.
+    pub fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        color: &wgpu::TextureView,
+        depth: &wgpu::TextureView,
+        frame_bind_group: &wgpu::BindGroup,
+        timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("terrain"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: color,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                // Reversed Z: 0 is infinitely far.
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Store }),
+                stencil_ops: None,
+            }),
+            timestamp_writes,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, frame_bind_group, &[]);
+        pass.set_bind_group(1, &self.bind_group, &[]);
+        pass.set_vertex_buffer(1, self.instances.slice(..));
+        for (lod, range) in &self.draws {
+            let mesh = &self.lods[*lod as usize];
+            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..mesh.index_count, 0, range.clone());
+        }
+    }
+}

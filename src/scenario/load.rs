@@ -1,0 +1,218 @@
+//! Reading a scenario file: RON text → a validated `Scenario`, or an error that names the
+//! file, the line and column, and the field.
+
+use super::Scenario;
+use std::path::{Path, PathBuf};
+
+/// Scenario files larger than this are refused before parsing (no scenario needs 16 MiB).
+const MAX_SCENARIO_BYTES: u64 = 16 << 20;
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The scenario file itself could not be read.
+    #[error("{path}: cannot read the scenario: {source}", path = .path.display())]
+    Read {
+        /// The scenario file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// The scenario file is larger than any scenario should be.
+    #[error("{path}: the scenario is {bytes} bytes, more than the {MAX_SCENARIO_BYTES} allowed", path = .path.display())]
+    TooLarge {
+        /// The scenario file.
+        path: PathBuf,
+        /// Its size.
+        bytes: u64,
+    },
+    /// A RON syntax error, a wrong type, an unknown or missing field, or a value out of range.
+    #[error("{path}:{line}:{col}: field `{field}`: {message}", path = .path.display())]
+    Invalid {
+        /// The scenario file.
+        path: PathBuf,
+        /// 1-based line of the offending text.
+        line: usize,
+        /// 1-based column of the offending text.
+        col: usize,
+        /// Dotted path of the field, e.g. `terrain.size_m`; `.` for the top level.
+        field: String,
+        /// What is wrong, and what is allowed.
+        message: String,
+    },
+    /// A file the scenario refers to exists but is not what the field needs.
+    #[error("{path}:{line}:{col}: field `{field}`: {file}: {message}", path = .path.display(), file = .file.display())]
+    BadFile {
+        /// The scenario file.
+        path: PathBuf,
+        /// 1-based line where the file name is written (0 when it cannot be found).
+        line: usize,
+        /// 1-based column where the file name is written.
+        col: usize,
+        /// Dotted path of the field.
+        field: String,
+        /// The file, resolved against the scenario's folder.
+        file: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A file the scenario refers to does not exist or is not a file.
+    #[error("{path}:{line}:{col}: field `{field}`: file {file} not found", path = .path.display(), file = .file.display())]
+    MissingFile {
+        /// The scenario file.
+        path: PathBuf,
+        /// 1-based line where the file name is written (0 when it cannot be found).
+        line: usize,
+        /// 1-based column where the file name is written.
+        col: usize,
+        /// Dotted path of the field.
+        field: String,
+        /// The missing file, resolved against the scenario's folder.
+        file: PathBuf,
+    },
+}
+
+/// Loads, validates and resolves a scenario file. Referenced paths are resolved against the
+/// scenario's folder and checked to exist; the name defaults to the file stem.
+pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
+    let read_err = |source| ScenarioError::Read { path: path.to_owned(), source };
+    let bytes = std::fs::metadata(path).map_err(read_err)?.len();
+    if bytes > MAX_SCENARIO_BYTES {
+        return Err(ScenarioError::TooLarge { path: path.to_owned(), bytes });
+    }
+    let text = std::fs::read_to_string(path).map_err(read_err)?;
+    let mut scenario = load_str(&text, path)?;
+    if scenario.name.is_empty() {
+        scenario.name = path
+            .file_stem()
+            .map_or_else(|| "scenario".into(), |s| s.to_string_lossy().into_owned());
+    }
+    let base = path.parent().unwrap_or(Path::new("."));
+    let written = scenario.terrain.heightmap.clone();
+    let resolved = base.join(&written);
+    let (line, col) = locate_string(&text, &written.to_string_lossy()).unwrap_or((0, 0));
+    let field = "terrain.heightmap".to_owned();
+    if !resolved.is_file() {
+        return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
+    }
+    if let Err(message) = probe_heightmap(&resolved) {
+        return Err(ScenarioError::BadFile { path: path.to_owned(), line, col, field, file: resolved, message });
+    }
+    scenario.terrain.heightmap = resolved;
+    Ok(scenario)
+}
+
+/// Parses and validates scenario text. `path` is only used in error messages; referenced files
+/// are neither resolved nor checked.
+pub fn load_str(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+    let invalid = |line, col, field: String, message: String| ScenarioError::Invalid {
+        path: path.to_owned(),
+        line,
+        col,
+        field,
+        message,
+    };
+    let options = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+    let mut de = ron::Deserializer::from_str_with_options(text, &options).map_err(|e| {
+        invalid(e.span.start.line, e.span.start.col, ".".into(), e.code.to_string())
+    })?;
+    let scenario: Scenario = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let field = e.path().to_string();
+        let spanned = de.span_error(e.into_inner());
+        invalid(spanned.span.start.line, spanned.span.start.col, field, spanned.code.to_string())
+    })?;
+    de.end().map_err(|e| {
+        let spanned = de.span_error(e);
+        invalid(spanned.span.start.line, spanned.span.start.col, ".".into(), spanned.code.to_string())
+    })?;
+    Ok(scenario)
+}
+
+/// Checks from its header alone that a heightmap is a 16-bit greyscale PNG of a size sylva
+/// accepts (the samples are decoded later, when the scene is built).
+fn probe_heightmap(file: &Path) -> Result<(), String> {
+    use image::ImageDecoder;
+    let reader = image::ImageReader::open(file).map_err(|e| e.to_string())?;
+    let reader = reader.with_guessed_format().map_err(|e| e.to_string())?;
+    if reader.format() != Some(image::ImageFormat::Png) {
+        return Err("not a PNG image; heightmaps are 16-bit greyscale PNGs".into());
+    }
+    let decoder = reader.into_decoder().map_err(|e| format!("unreadable PNG: {e}"))?;
+    let (w, h) = decoder.dimensions();
+    let limit = crate::terrain::MAX_HEIGHTMAP_SIDE;
+    if w > limit || h > limit {
+        return Err(format!("{w}×{h} samples, more than {limit} on a side"));
+    }
+    if decoder.color_type() != image::ColorType::L16 {
+        return Err(format!("{:?} samples; heightmaps must be 16-bit greyscale (L16)", decoder.color_type()));
+    }
+    Ok(())
+}
+
+/// 1-based line and column of the first string literal `"value"` in `text`.
+fn locate_string(text: &str, value: &str) -> Option<(usize, usize)> {
+    let needle = format!("\"{value}\"");
+    let offset = text.find(&needle)?;
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    Some((line, col))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"(
+        terrain: (heightmap: "h.png", size_m: (1000, 1000), height_range_m: (0, 100)),
+        sun: Keyframes([(t: 0, azimuth_deg: 180, elevation_deg: 45)]),
+        flythrough: (keyframes: [(t: 0, position: (0, 0, 500), look: Angles(heading_deg: 0, pitch_deg: -10))]),
+    )"#;
+
+    fn err(text: &str) -> ScenarioError {
+        load_str(text, Path::new("s.ron")).expect_err("should be rejected")
+    }
+
+    #[test]
+    fn minimal_scenario_gets_defaults() {
+        let s = load_str(MINIMAL, Path::new("s.ron")).unwrap();
+        assert_eq!(s.render.size, (1280, 720));
+        assert!((s.flythrough.dt_s - 1.0 / 60.0).abs() < 1e-15);
+        assert_eq!(s.terrain.chunk_cells, 32);
+        assert_eq!(s.flythrough.frame_count(), 1);
+    }
+
+    #[test]
+    fn frame_count_covers_duration_inclusive() {
+        let text = MINIMAL.replace("(keyframes:", "(dt_s: 0.1, duration_s: 2.0, keyframes:");
+        let s = load_str(&text, Path::new("s.ron")).unwrap();
+        assert_eq!(s.flythrough.frame_count(), 21);
+    }
+
+    #[test]
+    fn nan_is_reported_with_field_and_position() {
+        let text = MINIMAL.replace("size_m: (1000, 1000)", "size_m: (NaN, 1000)");
+        match err(&text) {
+            ScenarioError::Invalid { line, field, message, .. } => {
+                assert_eq!(line, 2);
+                assert_eq!(field, "terrain.size_m");
+                assert!(message.contains("finite"), "{message}");
+            }
+            other => panic!("unexpected {other}"),
+        }
+    }
+
+    #[test]
+    fn unknown_field_is_named() {
+        let text = MINIMAL.replace("height_range_m", "hieght_range_m");
+        let msg = err(&text).to_string();
+        assert!(msg.starts_with("s.ron:2:"), "{msg}");
+        assert!(msg.contains("hieght_range_m"), "{msg}");
+    }
+
+    #[test]
+    fn locate_string_finds_line_and_column() {
+        assert_eq!(locate_string("a\n  b: \"x.png\"", "x.png"), Some((2, 6)));
+        assert_eq!(locate_string("nothing", "x.png"), None);
+    }
+}

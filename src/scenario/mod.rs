@@ -1,0 +1,273 @@
+//! Scenario format v1: the RON types a scenario author writes, and their loading.
+//!
+//! A scenario is plain data: nothing here touches the GPU or reads a file other than the
+//! scenario itself (referenced files are only checked to exist). Every value is range-checked
+//! while it is deserialised (see `check`), so a `Scenario` that exists is valid.
+
+mod check;
+mod load;
+
+pub use check::{check_image_size, parse_utc};
+pub use load::{load_file, load_str, ScenarioError};
+
+use serde::Deserialize;
+use std::path::PathBuf;
+use time::OffsetDateTime;
+
+/// A whole scenario: the terrain, the sun, the camera's flythrough and how to render it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name used in logs, `budget.json` and the default output folder. Defaults to the file
+    /// name without its extension.
+    #[serde(default)]
+    pub name: String,
+    /// The ground: a heightmap stretched over a rectangle of the world.
+    pub terrain: TerrainDesc,
+    /// Where the sun is over the flythrough.
+    pub sun: SunDesc,
+    /// The camera path and the fixed simulation timestep.
+    pub flythrough: FlythroughDesc,
+    /// Image size, frame budget and view distances.
+    #[serde(default)]
+    pub render: RenderDesc,
+}
+
+/// The terrain: a 16-bit greyscale heightmap (row 0 is north) mapped onto
+/// `[origin, origin + size]` in the world's metric frame (x east, y north, z up).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainDesc {
+    /// Path of the heightmap PNG, relative to the scenario file. Once loaded, the resolved path.
+    pub heightmap: PathBuf,
+    /// Extent of the heightmap in metres, (east-west, north-south).
+    #[serde(deserialize_with = "check::extent_m")]
+    pub size_m: (f64, f64),
+    /// Heights in metres of sample value 0 and of sample value 65535, (min, max); min ≤ max.
+    #[serde(deserialize_with = "check::height_range_m")]
+    pub height_range_m: (f64, f64),
+    /// World position of the heightmap's south-west corner, metres.
+    #[serde(default, deserialize_with = "check::world_xy_m")]
+    pub origin_m: (f64, f64),
+    /// Heightmap cells per mesh chunk side: a power of two from 8 to 256.
+    #[serde(default = "default_chunk_cells", deserialize_with = "check::chunk_cells")]
+    pub chunk_cells: u32,
+}
+
+fn default_chunk_cells() -> u32 {
+    32
+}
+
+/// Where the sun is, as a function of simulation time.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum SunDesc {
+    /// Computed from a place and a time with NOAA's solar position algorithm.
+    Geographic {
+        /// Latitude in degrees, north positive, in [-90, 90].
+        #[serde(deserialize_with = "check::latitude_deg")]
+        lat_deg: f64,
+        /// Longitude in degrees, east positive, in [-180, 180].
+        #[serde(deserialize_with = "check::longitude_deg")]
+        lon_deg: f64,
+        /// UTC time at simulation time 0, RFC 3339 (e.g. "2026-06-21T17:00:00Z").
+        #[serde(deserialize_with = "check::rfc3339")]
+        start_utc: OffsetDateTime,
+        /// Seconds of sun time per second of simulation time (60: a minute per second), in
+        /// [0, 86400].
+        #[serde(default = "one", deserialize_with = "check::time_scale")]
+        time_scale: f64,
+    },
+    /// Explicit azimuth/elevation keyframes, interpolated linearly (azimuth along the shorter
+    /// arc). Before the first and after the last keyframe the sun holds still.
+    Keyframes(#[serde(deserialize_with = "check::sun_keyframes")] Vec<SunKeyframe>),
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// One explicit sun position.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SunKeyframe {
+    /// Simulation time in seconds.
+    #[serde(deserialize_with = "check::time_s")]
+    pub t: f64,
+    /// Degrees clockwise from north, in [-360, 360].
+    #[serde(deserialize_with = "check::azimuth_deg")]
+    pub azimuth_deg: f64,
+    /// Degrees above the horizon, in [-90, 90] (negative: below the horizon).
+    #[serde(deserialize_with = "check::elevation_deg")]
+    pub elevation_deg: f64,
+}
+
+/// The camera's flythrough: keyframes at simulation times, and the fixed timestep.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlythroughDesc {
+    /// Fixed timestep in seconds: frame k is drawn at simulation time k·dt. In [0.0001, 1].
+    #[serde(default = "default_dt_s", deserialize_with = "check::dt_s")]
+    pub dt_s: f64,
+    /// Length of the flythrough in seconds. Defaults to the last keyframe's time.
+    #[serde(default, deserialize_with = "check::optional_duration_s")]
+    pub duration_s: Option<f64>,
+    /// Camera keyframes, at least one, with strictly increasing times. Between them the camera
+    /// follows a Catmull-Rom spline.
+    #[serde(deserialize_with = "check::camera_keyframes")]
+    pub keyframes: Vec<CameraKeyframe>,
+}
+
+fn default_dt_s() -> f64 {
+    1.0 / 60.0
+}
+
+/// Allowed image width and height, pixels.
+pub const IMAGE_SIDE: std::ops::RangeInclusive<u32> = 16..=8192;
+
+/// Largest number of frames a flythrough may have (a day at 60 fps would be 5.2 million).
+pub const MAX_FRAMES: u64 = 1_000_000;
+
+impl FlythroughDesc {
+    /// The flythrough's length in seconds.
+    pub fn duration(&self) -> f64 {
+        self.duration_s.unwrap_or_else(|| self.keyframes.last().map_or(0.0, |k| k.t))
+    }
+
+    /// Frames in the flythrough: frames 0..n cover [0, duration] at dt. Always ≥ 1.
+    pub fn frame_count(&self) -> u64 {
+        let n = (self.duration() / self.dt_s + 1e-9).floor() as u64 + 1;
+        n.min(MAX_FRAMES)
+    }
+}
+
+/// One camera keyframe.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraKeyframe {
+    /// Simulation time in seconds.
+    #[serde(deserialize_with = "check::time_s")]
+    pub t: f64,
+    /// Camera position in the world's metric frame, metres (x east, y north, z up).
+    #[serde(deserialize_with = "check::world_xyz_m")]
+    pub position: (f64, f64, f64),
+    /// Where the camera looks.
+    pub look: Look,
+}
+
+/// A camera orientation.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Look {
+    /// Heading clockwise from north, pitch up from the horizon, roll clockwise, in degrees.
+    Angles {
+        /// Degrees clockwise from north.
+        #[serde(deserialize_with = "check::azimuth_deg")]
+        heading_deg: f64,
+        /// Degrees above the horizon, in [-90, 90].
+        #[serde(deserialize_with = "check::elevation_deg")]
+        pitch_deg: f64,
+        /// Degrees of roll, right wing down positive, in [-360, 360].
+        #[serde(default, deserialize_with = "check::azimuth_deg")]
+        roll_deg: f64,
+    },
+    /// Look at a point of the world (roll 0). It must differ from the camera position.
+    At(#[serde(deserialize_with = "check::world_xyz_m")] (f64, f64, f64)),
+}
+
+/// How frames are rendered.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderDesc {
+    /// Image size in pixels (width, height), each from 16 to 8192.
+    #[serde(default = "default_size", deserialize_with = "check::image_size")]
+    pub size: (u32, u32),
+    /// Frame-time budget in milliseconds (default 1000/60), in (0, 10000].
+    #[serde(default = "default_budget_ms", deserialize_with = "check::budget_ms")]
+    pub budget_ms: f64,
+    /// Nothing farther than this is drawn, metres, in [100, 1000000].
+    #[serde(default = "default_draw_distance_m", deserialize_with = "check::distance_m")]
+    pub draw_distance_m: f64,
+    /// Terrain chunks nearer than this use full resolution; each doubling of the distance
+    /// halves it. Metres, in [100, 1000000].
+    #[serde(default = "default_lod_distance_m", deserialize_with = "check::distance_m")]
+    pub lod_distance_m: f64,
+    /// Vertical field of view in degrees, in [1, 150].
+    #[serde(default = "default_fov_y_deg", deserialize_with = "check::fov_deg")]
+    pub fov_y_deg: f64,
+    /// Meteorological visibility for the haze, metres, in [100, 1000000].
+    #[serde(default = "default_visibility_m", deserialize_with = "check::distance_m")]
+    pub visibility_m: f64,
+    /// Exposure multiplier before tone mapping, in (0, 100].
+    #[serde(default = "one", deserialize_with = "check::exposure")]
+    pub exposure: f64,
+}
+
+fn default_size() -> (u32, u32) {
+    (1280, 720)
+}
+fn default_budget_ms() -> f64 {
+    1000.0 / 60.0
+}
+fn default_draw_distance_m() -> f64 {
+    25_000.0
+}
+fn default_lod_distance_m() -> f64 {
+    1_500.0
+}
+fn default_fov_y_deg() -> f64 {
+    55.0
+}
+fn default_visibility_m() -> f64 {
+    40_000.0
+}
+
+impl Default for RenderDesc {
+    fn default() -> Self {
+        RenderDesc {
+            size: default_size(),
+            budget_ms: default_budget_ms(),
+            draw_distance_m: default_draw_distance_m(),
+            lod_distance_m: default_lod_distance_m(),
+            fov_y_deg: default_fov_y_deg(),
+            visibility_m: default_visibility_m(),
+            exposure: 1.0,
+        }
+    }
+}
+
+impl Scenario {
+    /// A short human-readable summary, as `sylva check` prints it.
+    pub fn summary(&self) -> String {
+        let t = &self.terrain;
+        let f = &self.flythrough;
+        let sun = match &self.sun {
+            SunDesc::Geographic { lat_deg, lon_deg, start_utc, time_scale } => format!(
+                "geographic {lat_deg:.4}°, {lon_deg:.4}° from {} (×{time_scale})",
+                start_utc
+                    .format(&time::format_description::well_known::Rfc3339)
+                    .unwrap_or_default()
+            ),
+            SunDesc::Keyframes(k) => format!("{} keyframes", k.len()),
+        };
+        format!(
+            "scenario {name}\n  terrain   {hm} over {sx:.0} × {sy:.0} m, heights {h0:.0}..{h1:.0} m, origin ({ox:.0}, {oy:.0})\n  sun       {sun}\n  flythrough {nk} keyframes, {dur:.2} s at dt {dt:.5} s = {nf} frames\n  render    {w}×{h}, budget {b:.2} ms, draw distance {dd:.0} m",
+            name = self.name,
+            hm = t.heightmap.display(),
+            sx = t.size_m.0,
+            sy = t.size_m.1,
+            h0 = t.height_range_m.0,
+            h1 = t.height_range_m.1,
+            ox = t.origin_m.0,
+            oy = t.origin_m.1,
+            nk = f.keyframes.len(),
+            dur = f.duration(),
+            dt = f.dt_s,
+            nf = f.frame_count(),
+            w = self.render.size.0,
+            h = self.render.size.1,
+            b = self.render.budget_ms,
+            dd = self.render.draw_distance_m,
+        )
+    }
+}

@@ -1,0 +1,168 @@
+//! The command line as a user drives it: `check` on good and bad scenarios, `sun`, exit codes,
+//! and `fly` end to end on lavapipe.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn sylva(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sylva")).args(args).output().expect("sylva runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every file in tests/bad_scenarios states what its error must say in `// expect-…:` lines.
+#[test]
+fn every_bad_scenario_exits_2_naming_file_line_and_field() {
+    let dir = root().join("tests/bad_scenarios");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 15, "the corpus holds {} bad scenarios", files.len());
+    for file in &files {
+        let text = std::fs::read_to_string(file).unwrap();
+        let expect = |key: &str| {
+            text.lines().find_map(|l| l.strip_prefix(&format!("// expect-{key}: ")).map(str::to_owned))
+        };
+        let out = sylva(&["check", file.to_str().unwrap()]);
+        let err = stderr(&out);
+        let name = file.file_name().unwrap().to_string_lossy();
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        let line = expect("line").unwrap_or_else(|| panic!("{name} states its expected line"));
+        let at = format!("{}:{line}:", file.display());
+        assert!(err.contains(&at), "{name}: expected {at:?} in {err}");
+        let field = expect("field").unwrap();
+        assert!(err.contains(&format!("field `{field}")), "{name}: expected field {field:?} in {err}");
+        if let Some(t) = expect("text") {
+            assert!(err.contains(&t), "{name}: expected {t:?} in {err}");
+        }
+    }
+}
+
+#[test]
+fn check_accepts_the_demo_and_summarises_it() {
+    let out = sylva(&["check", root().join("scenarios/demo.ron").to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("scenario demo"), "{text}");
+    assert!(text.contains("403×344 samples"), "{text}");
+    assert!(text.contains("1201 frames"), "{text}");
+}
+
+#[test]
+fn missing_scenario_file_exits_2() {
+    let out = sylva(&["check", "no/such/scenario.ron"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("no/such/scenario.ron"), "{}", stderr(&out));
+}
+
+#[test]
+fn bad_flags_exit_2() {
+    for args in [
+        vec!["fly", "scenarios/demo.ron", "--size", "100000x10"],
+        vec!["fly", "scenarios/demo.ron", "--frames", "0"],
+        vec!["sun", "--lat", "NaN", "--lon", "0", "--utc", "2026-06-21T17:00:00Z"],
+        vec!["sun", "--lat", "10", "--lon", "0", "--utc", "noon"],
+    ] {
+        let out = sylva(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+    }
+}
+
+#[test]
+fn sun_prints_the_library_solar_position() {
+    let out = sylva(&["sun", "--lat", "36.6", "--lon", "-84.2", "--utc", "2026-06-21T17:00:00Z"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let value = |key: &str| -> f64 {
+        text.lines().find_map(|l| l.strip_prefix(key)).unwrap().trim().parse().unwrap()
+    };
+    let want = sylva::sun::solar_position(36.6, -84.2, time::macros::datetime!(2026-06-21 17:00 UTC));
+    assert!((value("elevation_deg:") - want.elevation_deg).abs() < 1e-3, "{text}");
+    assert!((value("azimuth_deg:") - want.azimuth_deg).abs() < 1e-3, "{text}");
+    // Solar noon at 84.2° W is near 17:37 UTC: the sun is high and still in the south-east.
+    assert!(want.elevation_deg > 70.0 && (100.0..180.0).contains(&want.azimuth_deg), "{want:?}");
+}
+
+#[test]
+fn an_adapter_that_does_not_exist_exits_3_with_advice() {
+    let out = Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(["fly", "scenarios/demo.ron", "--frames", "1", "--no-png", "--out"])
+        .arg(Path::new(env!("CARGO_TARGET_TMPDIR")).join("no-adapter"))
+        .env("SYLVA_ADAPTER", "no-such-gpu-anywhere")
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    assert!(stderr(&out).contains("no GPU adapter matches"), "{}", stderr(&out));
+}
+
+fn fly_demo(out: &Path) -> serde_json::Value {
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(["fly", "scenarios/demo.ron", "--frames", "60", "--size", "256x144", "--out"])
+        .arg(out)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("adapter: "), "names its adapter: {stdout}");
+    assert!(stdout.contains("p95") && stdout.contains("over budget"), "{stdout}");
+    serde_json::from_str(&std::fs::read_to_string(out.join("budget.json")).unwrap()).unwrap()
+}
+
+fn spread(img: &image::RgbaImage) -> f64 {
+    let lum: Vec<f64> = img.pixels().map(|p| f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])).collect();
+    let mean = lum.iter().sum::<f64>() / lum.len() as f64;
+    (lum.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / lum.len() as f64).sqrt()
+}
+
+#[test]
+fn fly_writes_60_changing_frames_and_a_budget_and_repeats_exactly() {
+    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let (a, b) = (tmp.join("fly-a"), tmp.join("fly-b"));
+    let budget = fly_demo(&a);
+    let frames = budget["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 60);
+    for f in frames {
+        assert!(f["gpu_ms"].as_f64().unwrap() > 0.0, "{f}");
+        let passes = f["passes_ms"].as_object().unwrap();
+        assert!(passes["sky"].as_f64().unwrap() > 0.0 && passes["terrain"].as_f64().unwrap() > 0.0, "{f}");
+        for key in ["index", "sim_time_s", "cpu_ms", "wall_ms", "trees_drawn", "over_budget"] {
+            assert!(f.get(key).is_some(), "frame lacks {key}: {f}");
+        }
+    }
+    let dt = budget["dt_s"].as_f64().unwrap();
+    // serde_json's default float parser may be 1 ulp off: compare to 1e-12, not bit for bit.
+    for (k, f) in frames.iter().enumerate() {
+        let t = f["sim_time_s"].as_f64().unwrap();
+        assert!((t - k as f64 * dt).abs() < 1e-12, "frame {k} is at k·dt, not {t}");
+    }
+    for key in ["frames", "mean_ms", "p50_ms", "p95_ms", "p99_ms", "max_ms", "over_budget_frames"] {
+        assert!(budget["summary"].get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(budget["size"], serde_json::json!([256, 144]));
+    assert!(budget["adapter"]["name"].as_str().is_some_and(|n| !n.is_empty()));
+
+    let read = |dir: &Path, k: u32| image::open(dir.join(format!("frame_{k:05}.png"))).unwrap().to_rgba8();
+    let (first, last) = (read(&a, 0), read(&a, 59));
+    assert!(spread(&first) > 10.0 && spread(&last) > 10.0, "frames are not blank");
+    let changed = first.pixels().zip(last.pixels()).filter(|(p, q)| p != q).count();
+    assert!(changed > first.pixels().len() / 10, "the view changes along the path ({changed} pixels)");
+
+    fly_demo(&b);
+    for k in 0..60 {
+        let name = format!("frame_{k:05}.png");
+        let (x, y) = (std::fs::read(a.join(&name)).unwrap(), std::fs::read(b.join(&name)).unwrap());
+        assert!(x == y, "{name} differs between two runs");
+    }
+}

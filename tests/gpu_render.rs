@@ -1,0 +1,213 @@
+//! GPU renders on lavapipe (or whatever adapter `SYLVA_ADAPTER` picks), compared with
+//! references and with answers computed on the CPU. These tests render; they never skip.
+//!
+//! A failing image comparison writes `<name>-actual.png` and `<name>-diff.png` to
+//! `target/tmp/gpu_render/`. `SYLVA_BLESS=1` rewrites the references from the current renders.
+
+use glam::{DVec2, DVec3, Vec3};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use sylva::app::headless::{HeadlessTarget, COLOR_FORMAT};
+use sylva::camera::{CameraPath, CameraPose};
+use sylva::gpu::GpuContext;
+use sylva::lighting;
+use sylva::scenario::{RenderDesc, SunKeyframe};
+use sylva::sun::{SunPath, SunPosition};
+use sylva::terrain::{Heightmap, Terrain};
+use sylva::{FrameInput, Renderer, Scene};
+
+const SIZE: (u32, u32) = (256, 144);
+
+fn gpu() -> &'static GpuContext {
+    static CTX: OnceLock<GpuContext> = OnceLock::new();
+    CTX.get_or_init(|| sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)"))
+}
+
+fn render(scene: &Scene, input: &FrameInput) -> image::RgbaImage {
+    let ctx = gpu();
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, SIZE);
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    let stats = renderer.render(&ctx.queue, &mut encoder, scene, input, &target.targets(), None);
+    target.copy_to_readback(&mut encoder);
+    ctx.queue.submit([encoder.finish()]);
+    let _ = stats;
+    target.read_image(&ctx.device)
+}
+
+fn out_dir() -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("gpu_render");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Per-channel absolute differences, and a diff image (differences ×8, for the eye).
+fn diff(a: &image::RgbaImage, b: &image::RgbaImage) -> (Vec<u8>, image::RgbaImage) {
+    let mut img = image::RgbaImage::new(a.width(), a.height());
+    let mut d = Vec::new();
+    for ((p, q), o) in a.pixels().zip(b.pixels()).zip(img.pixels_mut()) {
+        let c: [u8; 3] = std::array::from_fn(|i| p[i].abs_diff(q[i]));
+        d.extend_from_slice(&c);
+        *o = image::Rgba([c[0].saturating_mul(8), c[1].saturating_mul(8), c[2].saturating_mul(8), 255]);
+    }
+    (d, img)
+}
+
+/// Compares with `tests/reference/<name>.png`: the mean channel difference must stay within
+/// `mean_max` levels and at most 0.1% of channels may differ by more than 16 levels (room for
+/// rasteriser changes between Mesa versions, none for a changed picture).
+fn assert_matches_reference(name: &str, actual: &image::RgbaImage, mean_max: f64) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/reference").join(format!("{name}.png"));
+    if std::env::var_os("SYLVA_BLESS").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        actual.save(&path).unwrap();
+    }
+    let reference = image::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgba8();
+    assert_eq!(reference.dimensions(), actual.dimensions(), "{name}: size");
+    let (d, diff_img) = diff(actual, &reference);
+    let mean = d.iter().map(|&v| f64::from(v)).sum::<f64>() / d.len() as f64;
+    let outliers = d.iter().filter(|&&v| v > 16).count();
+    if mean > mean_max || outliers * 1000 > d.len() {
+        actual.save(out_dir().join(format!("{name}-actual.png"))).unwrap();
+        diff_img.save(out_dir().join(format!("{name}-diff.png"))).unwrap();
+        panic!("{name}: mean difference {mean:.3} (max {mean_max}), {outliers} channels off by > 16; see {}", out_dir().display());
+    }
+}
+
+fn sun_at(azimuth_deg: f64, elevation_deg: f64) -> SunPath {
+    SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg, elevation_deg }])
+}
+
+fn scene_of(terrain: Terrain, height_range_m: (f64, f64), sun: SunPath, render: RenderDesc) -> Scene {
+    Scene {
+        name: "test".into(),
+        terrain,
+        height_range_m,
+        sun,
+        camera: CameraPath::from_keyframes(&[]),
+        dt_s: 1.0 / 60.0,
+        frame_count: 1,
+        render,
+    }
+}
+
+fn input(camera: CameraPose, sun: SunPosition) -> FrameInput {
+    FrameInput { camera, fov_y_deg: 55.0, sim_time_s: 0.0, sun }
+}
+
+fn demo_scene() -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/demo.ron");
+    Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap()
+}
+
+#[test]
+fn demo_first_frame_matches_its_reference() {
+    let scene = demo_scene();
+    let img = render(&scene, &scene.frame_input(0));
+    assert_matches_reference("demo_frame0_256x144", &img, 0.5);
+}
+
+#[test]
+fn demo_at_dusk_matches_its_reference() {
+    let mut scene = demo_scene();
+    scene.sun = sun_at(295.0, 2.0);
+    let img = render(&scene, &scene.frame_input(600));
+    assert_matches_reference("demo_low_sun_256x144", &img, 0.5);
+}
+
+fn srgb_encode(linear: f32) -> f32 {
+    let c = linear.clamp(0.0, 1.0);
+    if c <= 0.0031308 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 }
+}
+
+#[test]
+fn flat_ground_under_a_known_sun_has_the_known_colour() {
+    let hm = Heightmap::from_rows_north_first(1, 1, &[100.0], DVec2::ZERO, DVec2::splat(10_000.0));
+    let render_desc = RenderDesc { visibility_m: 1.0e6, ..RenderDesc::default() };
+    let sun = SunPosition { azimuth_deg: 180.0, elevation_deg: 30.0 };
+    let scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun_at(180.0, 30.0), render_desc.clone());
+    let camera = CameraPose { position: DVec3::new(5_000.0, 5_000.0, 600.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
+    let img = render(&scene, &input(camera, sun));
+
+    // The same light on the CPU: flat ground (n = z) at relative altitude 0, 500 m below.
+    let light = lighting::lighting(&sun);
+    let radiance = lighting::shade_terrain(&light, Vec3::Z, lighting::terrain_albedo(0.0, 1.0));
+    let hazed = lighting::apply_haze(&light, radiance, 500.0, render_desc.visibility_m as f32);
+    let display = lighting::tonemap(hazed, lighting::BASE_EXPOSURE);
+    let want: [f32; 3] = std::array::from_fn(|i| srgb_encode(display[i]) * 255.0);
+    let centre = img.get_pixel(SIZE.0 / 2, SIZE.1 / 2);
+    for i in 0..3 {
+        assert!((f32::from(centre[i]) - want[i]).abs() <= 1.5, "channel {i}: got {centre:?}, want {want:?}");
+    }
+    // Every pixel sees the same ground (haze differs by < 1 level from centre to corner).
+    assert!(img.pixels().all(|p| (0..3).all(|i| p[i].abs_diff(centre[i]) <= 1)), "uniform ground");
+}
+
+#[test]
+fn a_flight_100_km_from_the_origin_renders_as_cleanly_as_at_the_origin() {
+    let scene = demo_scene();
+    let near = render(&scene, &scene.frame_input(0));
+    let offset = DVec2::new(100_000.0, -100_000.0);
+    let mut far_scene = scene.clone();
+    far_scene.terrain.heightmap.origin += offset;
+    let mut far_input = scene.frame_input(0);
+    far_input.camera.position += offset.extend(0.0);
+    let far = render(&far_scene, &far_input);
+    let (d, diff_img) = diff(&near, &far);
+    let mean = d.iter().map(|&v| f64::from(v)).sum::<f64>() / d.len() as f64;
+    let worst = d.iter().copied().max().unwrap_or(0);
+    if mean > 0.05 || worst > 4 {
+        far.save(out_dir().join("far-actual.png")).unwrap();
+        diff_img.save(out_dir().join("far-diff.png")).unwrap();
+    }
+    assert!(mean <= 0.05 && worst <= 4, "100 km away: mean difference {mean:.4}, worst {worst}");
+}
+
+#[test]
+fn the_same_input_renders_the_same_bytes() {
+    let scene = demo_scene();
+    let input = scene.frame_input(30);
+    assert!(render(&scene, &input) == render(&scene, &input));
+}
+
+fn mean_luma(img: &image::RgbaImage) -> f64 {
+    img.pixels().map(|p| f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])).sum::<f64>() / (3.0 * img.pixels().len() as f64)
+}
+
+#[test]
+fn extreme_views_and_suns_render_without_black_speckles() {
+    let scene = demo_scene();
+    let base = scene.frame_input(0).camera;
+    let high = SunPosition { azimuth_deg: 200.0, elevation_deg: 45.0 };
+    let cases = [
+        ("zenith view", CameraPose { pitch_deg: 90.0, ..base }, high),
+        ("nadir view", CameraPose { pitch_deg: -90.0, ..base }, high),
+        ("horizon view", CameraPose { pitch_deg: 0.0, ..base }, high),
+        ("sun at the horizon", base, SunPosition { azimuth_deg: 270.0, elevation_deg: 0.0 }),
+        ("sun in the view at the horizon", CameraPose { heading_deg: 270.0, pitch_deg: 0.0, ..base }, SunPosition { azimuth_deg: 270.0, elevation_deg: 0.0 }),
+        ("sun at the zenith", base, SunPosition { azimuth_deg: 0.0, elevation_deg: 90.0 }),
+        ("sun below the horizon", base, SunPosition { azimuth_deg: 300.0, elevation_deg: -4.0 }),
+        ("under the terrain", CameraPose { position: DVec3::new(12_000.0, 20_000.0, 0.0), ..base }, high),
+    ];
+    for (name, camera, sun) in cases {
+        let img = render(&scene, &input(camera, sun));
+        let black = img.pixels().filter(|p| p[0] == 0 && p[1] == 0 && p[2] == 0).count();
+        assert_eq!(black, 0, "{name}: {black} black pixels");
+        assert!(mean_luma(&img) > 5.0, "{name}: mean {}", mean_luma(&img));
+    }
+}
+
+#[test]
+fn terrain_faces_the_sun_brighter_than_away_from_it() {
+    // A ridge running north-south: its east face lit by a morning sun, its west face not.
+    let rows: Vec<f32> = (0..33).flat_map(|_| (0..33).map(|i| 500.0 - 15.0 * (i as f32 - 16.0).abs())).collect();
+    let hm = Heightmap::from_rows_north_first(33, 33, &rows, DVec2::ZERO, DVec2::splat(3_200.0));
+    let sun = SunPosition { azimuth_deg: 90.0, elevation_deg: 20.0 };
+    let scene = scene_of(Terrain::from_heightmap(hm, 32), (0.0, 500.0), sun_at(90.0, 20.0), RenderDesc::default());
+    let camera = CameraPose { position: DVec3::new(1_600.0, 1_600.0, 3_000.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
+    let img = render(&scene, &input(camera, sun));
+    // Looking down with heading north: east is to the right of the image.
+    let column_luma = |x: u32| (40..104).map(|y| f64::from(img.get_pixel(x, y)[1])).sum::<f64>() / 64.0;
+    let (east, west) = (column_luma(SIZE.0 / 2 + 30), column_luma(SIZE.0 / 2 - 30));
+    assert!(east > west + 10.0, "east face {east:.1} should be brighter than west face {west:.1}");
+}
