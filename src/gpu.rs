@@ -75,14 +75,19 @@ fn matches(info: &wgpu::AdapterInfo, wanted: &str) -> bool {
 pub fn create_headless(wanted: Option<&str>) -> Result<GpuContext, GpuError> {
     let env = std::env::var(ADAPTER_ENV).ok().filter(|s| !s.is_empty());
     let wanted = wanted.map(str::to_owned).or(env);
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN | wgpu::Backends::GL,
-        ..wgpu::InstanceDescriptor::new_without_display_handle_from_env()
-    });
-    let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+    // One instance per backend: GL's instance probes EGL display platforms as soon as it is
+    // created, so it is only made when Vulkan has nothing or another adapter is asked for.
+    let adapters_of = |backends: wgpu::Backends| {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends,
+            ..wgpu::InstanceDescriptor::new_without_display_handle_from_env()
+        });
+        pollster::block_on(instance.enumerate_adapters(backends))
+    };
+    let mut adapters = adapters_of(wgpu::Backends::VULKAN);
     let wants_other = wanted.as_deref().is_some_and(|w| !w.eq_ignore_ascii_case("vulkan"));
     if adapters.is_empty() || wants_other {
-        adapters.extend(pollster::block_on(instance.enumerate_adapters(wgpu::Backends::GL)));
+        adapters.extend(adapters_of(wgpu::Backends::GL));
     }
     if adapters.is_empty() {
         return Err(GpuError::NoAdapter);
