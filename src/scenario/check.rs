@@ -191,3 +191,58 @@ pub fn camera_keyframes<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<CameraKey
     }
     Ok(keys)
 }
+
+macro_rules! bounded_u32 {
+    ($name:ident, $lo:expr, $hi:expr, $what:literal) => {
+        /// An integer in the stated range.
+        pub fn $name<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+            let v = u32::deserialize(d)?;
+            if !($lo..=$hi).contains(&v) {
+                return Err(D::Error::custom(format!(concat!($what, " must be from {} to {}, got {}"), $lo, $hi, v)));
+            }
+            Ok(v)
+        }
+    };
+}
+
+bounded_u32!(branch_levels, 1, 4, "branch_levels");
+bounded_u32!(branches, 2, 16, "branches");
+bounded_u32!(leaves, 1, 64, "leaves_per_branch");
+bounded_u32!(views_n, 1, 16, "views_n");
+bounded_u32!(iterations, 1, 16, "max_iterations");
+bounded_u32!(ray_steps, 2, 256, "ray_steps");
+
+bounded_f64!(tree_height_m, 0.0, 200.0, true, "tree height");
+bounded_f64!(leaf_size, 0.005, 0.2, false, "leaf size");
+bounded_f64!(tolerance, 0.0, 1.0, true, "tolerance");
+
+/// Optional tree height, in (0, 200] metres.
+pub fn optional_tree_height_m<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    let v = Option::<f64>::deserialize(d)?;
+    v.map(|v| in_range(v, 0.0, 200.0, true, "tree height")).transpose().map_err(D::Error::custom)
+}
+
+/// A linear RGB colour, each channel in [0, 1].
+pub fn color<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64, f64), D::Error> {
+    let (r, g, b) = <(f64, f64, f64)>::deserialize(d)?;
+    let c = |v, what| in_range(v, 0.0, 1.0, false, what).map_err(D::Error::custom);
+    Ok((c(r, "red")?, c(g, "green")?, c(b, "blue")?))
+}
+
+/// View resolution: a power of two from 16 to 512.
+pub fn view_resolution<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    let v = u32::deserialize(d)?;
+    if !(16..=512).contains(&v) || !v.is_power_of_two() {
+        return Err(D::Error::custom(format!("view_resolution must be a power of two from 16 to 512, got {v}")));
+    }
+    Ok(v)
+}
+
+/// Depth bits: 8 or 16.
+pub fn depth_bits<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    let v = u32::deserialize(d)?;
+    if v != 8 && v != 16 {
+        return Err(D::Error::custom(format!("depth_bits must be 8 or 16, got {v}")));
+    }
+    Ok(v)
+}

@@ -99,7 +99,63 @@ pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
         return Err(ScenarioError::BadFile { path: path.to_owned(), line, col, field, file: resolved, message });
     }
     scenario.terrain.heightmap = resolved;
+    for (k, species) in scenario.species.iter_mut().enumerate() {
+        if let super::ModelDesc::Mesh { path: mesh, .. } = &mut species.model {
+            let resolved = base.join(&*mesh);
+            if !resolved.is_file() {
+                let (line, col) = locate_string(&text, &mesh.to_string_lossy()).unwrap_or((0, 0));
+                let field = format!("species[{k}].model.path");
+                return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
+            }
+            *mesh = resolved;
+        }
+    }
     Ok(scenario)
+}
+
+/// Checks that span fields: unique species names, trees naming existing species, and bounds
+/// on counts and light field sizes.
+fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), ScenarioError> {
+    let invalid = |needle: &str, field: String, message: String| {
+        let (line, col) = locate_word(text, needle).unwrap_or((0, 0));
+        ScenarioError::Invalid { path: path.to_owned(), line, col, field, message }
+    };
+    if scenario.species.len() > super::MAX_SPECIES {
+        return Err(invalid("species", "species".into(), format!("at most {} species, got {}", super::MAX_SPECIES, scenario.species.len())));
+    }
+    if scenario.trees.len() > super::MAX_TREES {
+        return Err(invalid("trees", "trees".into(), format!("at most {} trees, got {}", super::MAX_TREES, scenario.trees.len())));
+    }
+    for (k, s) in scenario.species.iter().enumerate() {
+        if s.name.is_empty() || scenario.species[..k].iter().any(|o| o.name == s.name) {
+            return Err(invalid(&format!("\"{}\"", s.name), format!("species[{k}].name"), format!("species names must be unique and not empty, got {:?}", s.name)));
+        }
+    }
+    for (k, t) in scenario.trees.iter().enumerate() {
+        if !scenario.species.iter().any(|s| s.name == t.species) {
+            let known: Vec<&str> = scenario.species.iter().map(|s| s.name.as_str()).collect();
+            return Err(invalid(&format!("\"{}\"", t.species), format!("trees[{k}].species"), format!("no species named {:?}; declared: {known:?}", t.species)));
+        }
+    }
+    let lf = &scenario.lightfield;
+    let views = u64::from(2 * lf.views_n * (lf.views_n + 1) + 1);
+    let texels = views * u64::from(lf.view_resolution).pow(2);
+    if texels > super::MAX_LIGHTFIELD_TEXELS {
+        return Err(invalid("lightfield", "lightfield".into(), format!(
+            "{views} views of {r}×{r} texels are {texels} texels per species, more than the {} allowed: lower views_n or view_resolution",
+            super::MAX_LIGHTFIELD_TEXELS, r = lf.view_resolution
+        )));
+    }
+    Ok(())
+}
+
+/// 1-based line and column of the first occurrence of `word` in `text`.
+fn locate_word(text: &str, word: &str) -> Option<(usize, usize)> {
+    let offset = text.find(word)?;
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    Some((line, col))
 }
 
 /// Parses and validates scenario text. `path` is only used in error messages; referenced files
@@ -125,6 +181,7 @@ pub fn load_str(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
         let spanned = de.span_error(e);
         invalid(spanned.span.start.line, spanned.span.start.col, ".".into(), spanned.code.to_string())
     })?;
+    check_references(&scenario, text, path)?;
     Ok(scenario)
 }
 
@@ -151,12 +208,7 @@ fn probe_heightmap(file: &Path) -> Result<(), String> {
 
 /// 1-based line and column of the first string literal `"value"` in `text`.
 fn locate_string(text: &str, value: &str) -> Option<(usize, usize)> {
-    let needle = format!("\"{value}\"");
-    let offset = text.find(&needle)?;
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    Some((line, col))
+    locate_word(text, &format!("\"{value}\""))
 }
 
 #[cfg(test)]

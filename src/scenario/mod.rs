@@ -6,9 +6,11 @@
 
 mod check;
 mod load;
+mod trees;
 
 pub use check::{check_image_size, parse_utc};
 pub use load::{load_file, load_str, ScenarioError};
+pub use trees::{Crown, ImpostorParams, LightFieldDesc, ModelDesc, ProceduralTree, SpeciesDesc, TreeDesc, TreeMode, UpAxis};
 
 use serde::Deserialize;
 use std::path::PathBuf;
@@ -31,7 +33,24 @@ pub struct Scenario {
     /// Image size, frame budget and view distances.
     #[serde(default)]
     pub render: RenderDesc,
+    /// Tree species that trees may use. Default: none.
+    #[serde(default)]
+    pub species: Vec<SpeciesDesc>,
+    /// Trees placed one by one. Default: none.
+    #[serde(default)]
+    pub trees: Vec<TreeDesc>,
+    /// How species are baked into light fields.
+    #[serde(default)]
+    pub lightfield: LightFieldDesc,
 }
+
+/// Most species a scenario may declare.
+pub const MAX_SPECIES: usize = 64;
+/// Most trees a scenario may place one by one.
+pub const MAX_TREES: usize = 100_000;
+/// Most texels the light fields of one species may hold (views × resolution², 32 Mi: 256 MiB
+/// of colour and depth).
+pub const MAX_LIGHTFIELD_TEXELS: u64 = 32 << 20;
 
 /// The terrain: a 16-bit greyscale heightmap (row 0 is north) mapped onto
 /// `[origin, origin + size]` in the world's metric frame (x east, y north, z up).
@@ -201,6 +220,12 @@ pub struct RenderDesc {
     /// Exposure multiplier before tone mapping, in (0, 100].
     #[serde(default = "one", deserialize_with = "check::exposure")]
     pub exposure: f64,
+    /// How trees are drawn: Geometry, Billboard, Iterative, Raycast or Hybrid. Default: Hybrid.
+    #[serde(default)]
+    pub trees: TreeMode,
+    /// Parameters of the impostor reconstruction.
+    #[serde(default)]
+    pub impostor: ImpostorParams,
 }
 
 fn default_size() -> (u32, u32) {
@@ -232,6 +257,8 @@ impl Default for RenderDesc {
             fov_y_deg: default_fov_y_deg(),
             visibility_m: default_visibility_m(),
             exposure: 1.0,
+            trees: TreeMode::default(),
+            impostor: ImpostorParams::default(),
         }
     }
 }
@@ -268,6 +295,34 @@ impl Scenario {
             h = self.render.size.1,
             b = self.render.budget_ms,
             dd = self.render.draw_distance_m,
+        ) + &self.trees_summary()
+    }
+
+    fn trees_summary(&self) -> String {
+        if self.species.is_empty() {
+            return "\n  species   none".into();
+        }
+        let species: Vec<String> = self
+            .species
+            .iter()
+            .map(|s| {
+                let model = match &s.model {
+                    ModelDesc::Procedural(p) => format!("procedural {:?}", p.crown).to_lowercase(),
+                    ModelDesc::Mesh { path, .. } => format!("mesh {}", path.display()),
+                };
+                format!("{} ({model}, {} m)", s.name, s.height_m)
+            })
+            .collect();
+        let lf = &self.lightfield;
+        format!(
+            "\n  species   {}\n  trees     {} placed, drawn as {}; light fields of {} views (N = {}) at {}², {}-bit depth",
+            species.join(", "),
+            self.trees.len(),
+            self.render.trees.name(),
+            2 * lf.views_n * (lf.views_n + 1) + 1,
+            lf.views_n,
+            lf.view_resolution,
+            lf.depth_bits
         )
     }
 }

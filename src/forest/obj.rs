@@ -1,0 +1,98 @@
+//! Tree models from Wavefront OBJ files (with their MTL materials and diffuse textures).
+
+use super::model::{MeshBuilder, TreeModel};
+use crate::scenario::UpAxis;
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+
+/// Meshes with more triangles than this are refused (an impostor exists to avoid them).
+pub const MAX_TRIANGLES: usize = 4_000_000;
+
+/// Why a mesh could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The OBJ, its MTL or a texture could not be read or parsed.
+    #[error("{path}: {message}", path = .path.display())]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The mesh has no triangles, or too many.
+    #[error("{path}: {triangles} triangles; a tree needs between 1 and {MAX_TRIANGLES}", path = .path.display())]
+    TriangleCount {
+        /// The OBJ file.
+        path: PathBuf,
+        /// Triangles found.
+        triangles: usize,
+    },
+}
+
+/// Loads an OBJ (triangulated), converting `up` to z up, normalised to height 1. Faces
+/// without a material get `color`; a material's diffuse colour and diffuse texture are used
+/// (the first diffuse texture of the file serves all its textured materials).
+pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, ModelError> {
+    let unreadable = |p: &Path, e: &dyn std::fmt::Display| ModelError::Unreadable { path: p.to_owned(), message: e.to_string() };
+    let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
+    let (models, materials) = tobj::load_obj(path, &options).map_err(|e| unreadable(path, &e))?;
+    // A missing MTL is not fatal: the faces take the species' colour.
+    let materials = materials.unwrap_or_default();
+    let triangles: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
+    if triangles == 0 || triangles > MAX_TRIANGLES {
+        return Err(ModelError::TriangleCount { path: path.to_owned(), triangles });
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut texture = None;
+    for m in &materials {
+        if let Some(name) = m.diffuse_texture.as_deref().filter(|_| texture.is_none()) {
+            let file = dir.join(name);
+            texture = Some(image::open(&file).map_err(|e| unreadable(&file, &e))?.to_rgba8());
+        }
+    }
+    let mut mesh = MeshBuilder::default();
+    for model in &models {
+        let m = &model.mesh;
+        let material = m.material_id.and_then(|i| materials.get(i));
+        let albedo = material.and_then(|mat| mat.diffuse).map_or(color, Vec3::from);
+        let textured = texture.is_some() && material.is_some_and(|mat| mat.diffuse_texture.is_some()) && !m.texcoords.is_empty();
+        let base = mesh.vertices.len() as u32;
+        for (k, p) in m.positions.chunks_exact(3).enumerate() {
+            let p = match up {
+                UpAxis::Y => Vec3::new(p[0], -p[2], p[1]),
+                UpAxis::Z => Vec3::new(p[0], p[1], p[2]),
+            };
+            let uv = if textured { [m.texcoords[2 * k], 1.0 - m.texcoords[2 * k + 1]] } else { [0.0, 0.0] };
+            mesh.vertex(p, uv, albedo, textured);
+        }
+        for t in m.indices.chunks_exact(3) {
+            mesh.triangle(base + t[0], base + t[1], base + t[2]);
+        }
+    }
+    let texture = texture.unwrap_or_else(|| image::RgbaImage::from_pixel(1, 1, image::Rgba([255; 4])));
+    let mut model = mesh.finish(texture);
+    model.normalize();
+    Ok(model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bunny_loads_upright() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/bunny_public_domain.obj");
+        let m = load_obj(&path, UpAxis::Y, Vec3::splat(0.6)).unwrap();
+        assert_eq!(m.triangle_count(), 3674);
+        let top = m.vertices.iter().map(|v| v.position[2]).fold(f32::MIN, f32::max);
+        assert!((top - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_missing_or_empty_file_is_an_error() {
+        assert!(load_obj(Path::new("no/such.obj"), UpAxis::Y, Vec3::ONE).is_err());
+        let empty = std::env::temp_dir().join(format!("sylva-empty-{}.obj", std::process::id()));
+        std::fs::write(&empty, "# nothing\n").unwrap();
+        assert!(matches!(load_obj(&empty, UpAxis::Y, Vec3::ONE), Err(ModelError::TriangleCount { .. })));
+    }
+}
