@@ -33,3 +33,12 @@ fn apply_haze(radiance: vec3<f32>, distance: f32) -> vec3<f32> {
     let t = exp(-distance * frame.haze_per_m);
     return radiance * t + frame.sky_horizon.rgb * (1.0 - t);
 }
+
+// Shading shared by tree meshes and impostors, so that the impostors are compared with the
+// mesh under the same light: foliage albedo seen by the sky through the crown's own
+// self-occlusion δ, plus the sun on a horizontal surface. (Bruneton-Neyret's sun term with
+// extinction through the crown arrives with the forest lighting.)
+fn tree_radiance(albedo: vec3<f32>, occlusion: f32) -> vec3<f32> {
+    let sun = frame.sun_irradiance.rgb * max(frame.sun_dir.z, 0.0);
+    return albedo * occlusion * (frame.sky_irradiance.rgb + sun) / 3.14159265;
+}

@@ -7,7 +7,9 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use sylva::app::bake::{cook_scene, default_cache_dir};
 use sylva::app::fly::{fly, FlyOptions};
+use sylva::scenario::TreeMode;
 use sylva::gpu::{self, GpuError};
 use sylva::scenario::{self, ScenarioError};
 use sylva::scene::{Scene, SceneError};
@@ -38,6 +40,24 @@ enum Command {
         #[arg(long)]
         no_png: bool,
         /// GPU adapter: part of its name, or a backend ("vulkan", "gl"). Also SYLVA_ADAPTER.
+        #[arg(long)]
+        adapter: Option<String>,
+        /// How trees are drawn: geometry, billboard, iterative, raycast or hybrid
+        /// [default: the scenario's, hybrid].
+        #[arg(long, value_parser = TreeMode::parse)]
+        trees: Option<TreeMode>,
+        /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+        #[arg(long)]
+        cache: Option<PathBuf>,
+    },
+    /// Bake the light fields of the scenario's species into the cache (skipped when cached).
+    Bake {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// GPU adapter, as for `fly`.
         #[arg(long)]
         adapter: Option<String>,
     },
@@ -91,15 +111,33 @@ fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Fly { scenario, out, frames, size, no_png, adapter } => {
+        Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache } => {
             let (_, scene) = load_scene(&scenario)?;
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
+            let mode = trees.unwrap_or(scene.render.trees);
+            // Geometry needs no light fields: none are baked.
+            let cooked = if mode == TreeMode::Geometry || scene.trees.is_empty() {
+                Vec::new()
+            } else {
+                cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))
+            };
+            let lightfields: Vec<_> = cooked.into_iter().map(|c| c.bake).collect();
             let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name));
-            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true };
-            let report = fly(&ctx, &scene, &opts).context("flythrough failed")?;
+            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees };
+            let report = fly(&ctx, &scene, &lightfields, &opts).context("flythrough failed")?;
             println!("{}", report.summary_text());
             println!("wrote {} frames and budget.json to {}", if no_png { 0 } else { report.frames.len() }, out_dir.display());
+        }
+        Command::Bake { scenario, cache, adapter } => {
+            let (_, scene) = load_scene(&scenario)?;
+            let ctx = gpu::create_headless(adapter.as_deref())?;
+            println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
+            let dir = cache.unwrap_or_else(default_cache_dir);
+            for c in cook_scene(&ctx, &scene, Some(&dir)) {
+                println!("{}", c.describe());
+            }
+            println!("cache: {}", dir.display());
         }
         Command::Check { scenario } => {
             let (scenario, scene) = load_scene(&scenario)?;

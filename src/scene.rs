@@ -2,10 +2,13 @@
 //! sun and camera paths). Data flows one way: scenario → scene → frame.
 
 use crate::camera::CameraPath;
+use crate::forest::{self, ModelError, TreeModel};
+use crate::lightfield::{BakeSettings, ViewLayout};
 use crate::render::FrameInput;
 use crate::scenario::{RenderDesc, Scenario};
 use crate::sun::SunPath;
 use crate::terrain::{HeightmapError, Terrain};
+use glam::{DVec2, DVec3};
 
 /// Why a scene could not be built from a valid scenario (a referenced file is bad).
 #[derive(Debug, thiserror::Error)]
@@ -13,6 +16,37 @@ pub enum SceneError {
     /// The terrain's heightmap could not be loaded.
     #[error("field `terrain.heightmap`")]
     Heightmap(#[from] HeightmapError),
+    /// A species' mesh could not be loaded.
+    #[error("field `species[{index}].model`")]
+    Model {
+        /// Index of the species.
+        index: usize,
+        /// What went wrong.
+        #[source]
+        source: ModelError,
+    },
+}
+
+/// A species ready to draw: its model, normalised to height 1.
+#[derive(Debug, Clone)]
+pub struct Species {
+    /// Name.
+    pub name: String,
+    /// Triangles, texture and self-occlusion.
+    pub model: TreeModel,
+}
+
+/// One tree in the world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tree {
+    /// Index into `Scene::species`.
+    pub species: usize,
+    /// World position of its base, on the terrain, metres.
+    pub base: DVec3,
+    /// Height, metres.
+    pub height: f64,
+    /// Rotation about the vertical, degrees clockwise.
+    pub yaw_deg: f64,
 }
 
 /// Everything needed to draw any frame of a scenario.
@@ -34,13 +68,46 @@ pub struct Scene {
     pub frame_count: u64,
     /// Image size and view settings.
     pub render: RenderDesc,
+    /// Tree species.
+    pub species: Vec<Species>,
+    /// Trees.
+    pub trees: Vec<Tree>,
+    /// How light fields are baked.
+    pub bake: BakeSettings,
 }
 
 impl Scene {
     /// Loads what `scenario` references and prepares its paths.
     pub fn build(scenario: &Scenario) -> Result<Self, SceneError> {
         let terrain = Terrain::load(&scenario.terrain)?;
+        let species = scenario
+            .species
+            .iter()
+            .enumerate()
+            .map(|(index, s)| {
+                let model = forest::build_model(s).map_err(|source| SceneError::Model { index, source })?;
+                Ok(Species { name: s.name.clone(), model })
+            })
+            .collect::<Result<Vec<_>, SceneError>>()?;
+        let trees = scenario
+            .trees
+            .iter()
+            .map(|t| {
+                let species = scenario.species.iter().position(|s| s.name == t.species).expect("validated");
+                let xy = DVec2::from(t.position);
+                Tree {
+                    species,
+                    base: xy.extend(terrain.heightmap.height_at(xy)),
+                    height: t.height_m.unwrap_or(scenario.species[species].height_m),
+                    yaw_deg: t.yaw_deg,
+                }
+            })
+            .collect();
+        let lf = &scenario.lightfield;
         Ok(Scene {
+            species,
+            trees,
+            bake: BakeSettings { layout: ViewLayout { n: lf.views_n }, resolution: lf.view_resolution, depth_bits: lf.depth_bits },
             name: scenario.name.clone(),
             terrain,
             height_range_m: scenario.terrain.height_range_m,

@@ -11,6 +11,7 @@ use sylva::app::headless::{HeadlessTarget, COLOR_FORMAT};
 use sylva::camera::{CameraPath, CameraPose};
 use sylva::gpu::GpuContext;
 use sylva::lighting;
+use sylva::lightfield::{BakeSettings, ViewLayout};
 use sylva::scenario::{RenderDesc, SunKeyframe};
 use sylva::sun::{SunPath, SunPosition};
 use sylva::terrain::{Heightmap, Terrain};
@@ -25,7 +26,7 @@ fn gpu() -> &'static GpuContext {
 
 fn render(scene: &Scene, input: &FrameInput) -> image::RgbaImage {
     let ctx = gpu();
-    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, COLOR_FORMAT);
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, &[], COLOR_FORMAT);
     let target = HeadlessTarget::new(&ctx.device, SIZE);
     let mut encoder = ctx.device.create_command_encoder(&Default::default());
     let stats = renderer.render(&ctx.queue, &mut encoder, scene, input, &target.targets(), None);
@@ -88,6 +89,9 @@ fn scene_of(terrain: Terrain, height_range_m: (f64, f64), sun: SunPath, render: 
         dt_s: 1.0 / 60.0,
         frame_count: 1,
         render,
+        species: Vec::new(),
+        trees: Vec::new(),
+        bake: BakeSettings { layout: ViewLayout::PAPER, resolution: 64, depth_bits: 16 },
     }
 }
 

@@ -4,6 +4,8 @@
 use super::headless::{HeadlessTarget, COLOR_FORMAT};
 use crate::budget::{BudgetReport, FrameRecord, GpuTimer, Summary};
 use crate::gpu::GpuContext;
+use crate::lightfield::LightFieldBake;
+use crate::scenario::TreeMode;
 use crate::render::Renderer;
 use crate::scene::Scene;
 use std::collections::BTreeMap;
@@ -23,6 +25,8 @@ pub struct FlyOptions {
     pub write_png: bool,
     /// Show a progress bar (only drawn when stderr is a terminal).
     pub progress: bool,
+    /// How trees are drawn, overriding the scenario's.
+    pub trees: Option<TreeMode>,
 }
 
 /// Why a flythrough stopped.
@@ -69,13 +73,16 @@ fn ms(since: Instant) -> f64 {
 }
 
 /// Renders `scene`'s flythrough and writes `budget.json`; returns the report.
-pub fn fly(ctx: &GpuContext, scene: &Scene, opts: &FlyOptions) -> Result<BudgetReport, FlyError> {
+/// `lightfields` holds one light field per species (empty when trees are drawn as geometry).
+pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetReport, FlyError> {
     std::fs::create_dir_all(&opts.out_dir).map_err(write_err(&opts.out_dir))?;
     let size = opts.size.unwrap_or(scene.render.size);
     let frame_count = opts.frames.map_or(scene.frame_count, |n| n.min(scene.frame_count));
     let budget_ms = scene.render.budget_ms;
     let (device, queue) = (&ctx.device, &ctx.queue);
-    let mut renderer = Renderer::new(device, queue, scene, COLOR_FORMAT);
+    let mut renderer = Renderer::new(device, queue, scene, lightfields, COLOR_FORMAT);
+    let trees_mode = opts.trees.unwrap_or(scene.render.trees);
+    renderer.set_tree_mode(device, trees_mode);
     let target = HeadlessTarget::new(device, size);
     let mut timer = GpuTimer::new(device, queue);
     if timer.is_none() {
@@ -117,7 +124,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, opts: &FlyOptions) -> Result<BudgetR
             gpu_ms: passes.values().sum(),
             wall_ms,
             passes_ms: passes,
-            trees_drawn: 0,
+            trees_drawn: stats.trees_drawn,
             terrain_triangles: stats.terrain.triangles,
             over_budget: wall_ms > budget_ms,
         };
@@ -141,7 +148,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, opts: &FlyOptions) -> Result<BudgetR
         adapter: ctx.info.clone(),
         scenario: scene.name.clone(),
         size: [size.0, size.1],
-        trees_mode: "none".into(),
+        trees_mode: if scene.trees.is_empty() { "none".into() } else { trees_mode.name().into() },
         dt_s: scene.dt_s,
         budget_ms,
         summary: Summary::of(&frames),

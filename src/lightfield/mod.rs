@@ -1,6 +1,11 @@
-//! Spherical light fields: the view layout, the bake of a model into every view, and the
-//! on-disk cache of bakes.
+//! Spherical light fields: the view layout, the bake of a model into every view (cook), the
+//! on-disk cache of bakes, and their textures on the GPU (serve).
 
+pub mod bake;
+pub mod cache;
+pub mod textures;
 pub mod views;
 
+pub use bake::{BakeSettings, LightFieldBake};
+pub use textures::{cook, CookReport, LightFieldTextures};
 pub use views::{ViewLayout, ViewWeights};

@@ -4,16 +4,19 @@
 //! simulator hands in its own, and the command line is just one more host. Everything a frame
 //! depends on arrives in a [`FrameInput`]; nothing here reads a clock or a file.
 
+mod forest;
 mod shaders;
 mod sky;
 mod terrain;
 mod uniforms;
 
-pub use shaders::all as shader_sources;
+pub use shaders::{all as shader_sources, source as shader_source, views_include};
 pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
 use crate::budget::GpuTimer;
+use crate::lightfield::LightFieldBake;
+use crate::scenario::TreeMode;
 use crate::camera::CameraPose;
 use crate::scene::Scene;
 use crate::scenario::RenderDesc;
@@ -73,6 +76,8 @@ impl fmt::Display for RenderPlan {
 pub struct FrameStats {
     /// Terrain chunks and triangles.
     pub terrain: TerrainStats,
+    /// Trees drawn.
+    pub trees_drawn: u64,
 }
 
 /// Draws scenes on a host's device.
@@ -81,14 +86,23 @@ pub struct Renderer {
     frame_bind_group: wgpu::BindGroup,
     sky: sky::SkyPass,
     terrain: terrain::TerrainPass,
+    forest: Option<forest::ForestPass>,
     settings: RenderDesc,
     plan: RenderPlan,
 }
 
 impl Renderer {
     /// Uploads `scene` and builds the pipelines its plan needs, for colour targets of
-    /// `color_format`.
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, color_format: wgpu::TextureFormat) -> Self {
+    /// `color_format`. `lightfields` holds one cooked light field per species, in order (see
+    /// `lightfield::cook`); it may be empty when trees are drawn as geometry, and a species
+    /// without one is drawn as geometry.
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        lightfields: &[LightFieldBake],
+        color_format: wgpu::TextureFormat,
+    ) -> Self {
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("frame"),
             entries: &[wgpu::BindGroupLayoutEntry {
@@ -122,20 +136,40 @@ impl Renderer {
             &scene.terrain,
             scene.height_range_m,
         );
-        let plan = Self::plan_for(scene);
+        let forest = (!scene.trees.is_empty())
+            .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields));
+        let plan = Self::plan_for(scene, lightfields.len());
         tracing::info!("{plan}");
-        Renderer { frame_buffer, frame_bind_group, sky, terrain, settings: scene.render.clone(), plan }
+        Renderer { frame_buffer, frame_bind_group, sky, terrain, forest, settings: scene.render.clone(), plan }
     }
 
-    fn plan_for(scene: &Scene) -> RenderPlan {
+    /// Switches how trees are drawn (building that mode's pipeline the first time).
+    pub fn set_tree_mode(&mut self, device: &wgpu::Device, mode: TreeMode) {
+        self.settings.trees = mode;
+        if let Some(f) = &mut self.forest {
+            f.set_mode(device, mode);
+        }
+    }
+
+    fn plan_for(scene: &Scene, lightfields: usize) -> RenderPlan {
         let hm = &scene.terrain.heightmap;
         let chunks = &scene.terrain.chunks;
+        let mut passes = vec!["sky", "terrain"];
+        let mut omitted = vec!["no shadow pass: tree shadows are not drawn yet".to_owned()];
+        if scene.trees.is_empty() {
+            omitted.push("no forest pass: the scenario places no trees".into());
+        } else {
+            passes.push("forest");
+            omitted.push(format!(
+                "forest: {} trees of {} species as {}, {lightfields} light fields",
+                scene.trees.len(),
+                scene.species.len(),
+                scene.render.trees.name()
+            ));
+        }
         RenderPlan {
-            passes: vec!["sky", "terrain"],
-            omitted: vec![
-                "no forest pass: the scenario declares no tree species".into(),
-                "no shadow pass: nothing casts shadows without trees".into(),
-            ],
+            passes,
+            omitted,
             terrain: format!(
                 "{}×{} samples, {}×{} chunks of {} cells, {} levels of detail",
                 hm.width,
@@ -176,6 +210,16 @@ impl Renderer {
         self.sky.record(encoder, targets.color, &self.frame_bind_group, sky_writes);
         let terrain_writes = timer.as_deref_mut().map(|t| t.pass("terrain"));
         self.terrain.record(encoder, targets.color, targets.depth, &self.frame_bind_group, terrain_writes);
-        FrameStats { terrain }
+        let mut trees_drawn = 0;
+        if let Some(forest) = &mut self.forest {
+            let aspect = f64::from(targets.size.0) / f64::from(targets.size.1);
+            let far = self.settings.draw_distance_m;
+            let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
+            let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(targets.size.1);
+            trees_drawn = forest.prepare(queue, scene, input, &frustum, far, &self.settings.impostor, pixel_angle);
+            let forest_writes = timer.as_deref_mut().map(|t| t.pass("forest"));
+            forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, forest_writes);
+        }
+        FrameStats { terrain, trees_drawn }
     }
 }

@@ -170,7 +170,7 @@ impl TerrainPass {
     ) -> wgpu::RenderPipeline {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("terrain"),
-            source: wgpu::ShaderSource::Wgsl(shaders::terrain().into()),
+            source: wgpu::ShaderSource::Wgsl(shaders::source("terrain").into()),
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("terrain"),

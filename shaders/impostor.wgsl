@@ -1,0 +1,373 @@
+// Spherical light field impostors: per fragment of a proxy cube around each tree, find the
+// point of the tree the eye ray sees from the three baked views nearest the eye direction.
+//
+// Local frame: the tree's bounding sphere is the unit sphere; view i sees it orthographically
+// along -back_i; its texel (s, t) holds colour + coverage and (depth, occlusion), with
+// depth_i(p) = (1 - p.back_i) / 2 (Fang et al. eq. 3: the depth map of each sample view).
+// MODE picks the algorithm: 1 billboard, 2 iterative, 3 ray casting, 4 iterative-raycasting.
+
+override MODE: u32 = 4u;
+
+// Keep in sync with `ViewFrame` in src/lightfield/textures.rs.
+struct ViewFrame {
+    right: vec4<f32>,
+    up: vec4<f32>,
+    back: vec4<f32>,
+};
+
+@group(1) @binding(0) var lf_colour: texture_2d_array<f32>;
+@group(1) @binding(1) var lf_data: texture_2d_array<f32>;
+@group(1) @binding(2) var lf_sampler: sampler;
+@group(1) @binding(3) var<storage, read> lf_views: array<ViewFrame>;
+
+// Keep in sync with `SpeciesUniforms` in src/render/forest.rs.
+struct Species {
+    // xyz: bounding sphere centre in model units (tree height 1); w: its radius.
+    sphere: vec4<f32>,
+    // x: lattice N, y: most iterations, z: ray steps across the sphere, w: view resolution.
+    counts: vec4<u32>,
+    // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: unused.
+    params: vec4<f32>,
+};
+@group(2) @binding(0) var<uniform> species: Species;
+
+// Keep in sync with `TreeInstance` in src/render/forest.rs.
+struct InstanceIn {
+    @location(5) base: vec3<f32>,
+    @location(6) height: f32,
+    @location(7) yaw: vec2<f32>,
+};
+
+struct ProxyOut {
+    @builtin(position) position: vec4<f32>,
+    @location(0) rel_pos: vec3<f32>,
+    @location(1) @interpolate(flat) centre: vec3<f32>,
+    @location(2) @interpolate(flat) radius: f32,
+    @location(3) @interpolate(flat) yaw: vec2<f32>,
+    @location(4) @interpolate(flat) lod: f32,
+};
+
+// Clockwise rotation by the tree's yaw (model north turns to the yaw heading), and back.
+fn rotate_yaw(p: vec3<f32>, cs: vec2<f32>) -> vec3<f32> {
+    return vec3<f32>(cs.x * p.x + cs.y * p.y, -cs.y * p.x + cs.x * p.y, p.z);
+}
+fn unrotate_yaw(p: vec3<f32>, cs: vec2<f32>) -> vec3<f32> {
+    return vec3<f32>(cs.x * p.x - cs.y * p.y, cs.y * p.x + cs.x * p.y, p.z);
+}
+
+// Corner `k` (0..36) of the cube [-1, 1]^3, triangles counter-clockwise seen from outside.
+fn cube_corner(k: u32) -> vec3<f32> {
+    let face = k / 6u;
+    let axis = face % 3u;
+    let sign = select(-1.0, 1.0, face < 3u);
+    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
+    let corner = corners[k % 6u];
+    // (u, v, n) right-handed per axis; a negative face swaps u and v to keep the winding.
+    var c = corner;
+    if (sign < 0.0) {
+        c = corner.yx;
+    }
+    if (axis == 0u) {
+        return vec3<f32>(sign, c.x, c.y);
+    } else if (axis == 1u) {
+        return vec3<f32>(c.y, sign, c.x);
+    }
+    return vec3<f32>(c.x, c.y, sign);
+}
+
+@vertex
+fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
+    let radius = species.sphere.w * inst.height;
+    let centre = inst.base + rotate_yaw(species.sphere.xyz * inst.height, inst.yaw);
+    let rel = centre + rotate_yaw(cube_corner(k) * radius, inst.yaw);
+    var out: ProxyOut;
+    out.position = frame.view_proj * vec4<f32>(rel, 1.0);
+    out.rel_pos = rel;
+    out.centre = centre;
+    out.radius = radius;
+    out.yaw = inst.yaw;
+    // Mip level: baked texels per screen pixel at the tree's distance (no shimmer when small).
+    let texels_per_unit = f32(species.counts.w) * 0.5;
+    let local_per_pixel = species.params.z * length(centre) / radius;
+    out.lod = max(log2(max(local_per_pixel * texels_per_unit, 1e-6)), 0.0);
+    return out;
+}
+
+// One baked view seen at a local point.
+struct ViewSample {
+    // Colour premultiplied by coverage, coverage in alpha.
+    colour: vec4<f32>,
+    // Stored depth and occlusion.
+    data: vec2<f32>,
+    // depth_i(p) - stored depth: >= 0 when p is at or behind the view's surface.
+    behind: f32,
+    // Distance along the eye ray of the view's surface point on its axis through p.
+    surface_t: f32,
+};
+
+var<private> g_eye: vec3<f32>;
+var<private> g_ray: vec3<f32>;
+var<private> g_lod: f32;
+
+fn sample_view(view: u32, t: f32) -> ViewSample {
+    let f = lf_views[view];
+    let p = g_eye + t * g_ray;
+    let uv = vec2<f32>(dot(p, f.right.xyz) * 0.5 + 0.5, 0.5 - dot(p, f.up.xyz) * 0.5);
+    var s: ViewSample;
+    s.colour = textureSampleLevel(lf_colour, lf_sampler, uv, i32(view), g_lod);
+    s.data = textureSampleLevel(lf_data, lf_sampler, uv, i32(view), g_lod).xy;
+    let z = dot(p, f.back.xyz);
+    s.behind = (0.5 - 0.5 * z) - s.data.x;
+    if (s.colour.a < 0.5) {
+        // Nothing there: the ray is in front of everything this view saw.
+        s.behind = -1.0;
+    }
+    // The surface along the view axis through p sits at z_s = 1 - 2D (inverse of eq. 3).
+    s.surface_t = t + ((1.0 - 2.0 * s.data.x) - z) * dot(f.back.xyz, g_ray);
+    return s;
+}
+
+// The result of a reconstruction: where the ray meets the tree, and what it looks like.
+struct Hit {
+    found: bool,
+    t: f32,
+    colour: vec4<f32>,
+    occlusion: f32,
+};
+
+// Blend of the three views at one point of the ray (the iterative methods' colour).
+// Occlusion is accumulated premultiplied by coverage, like colour.
+fn blend_at(w: ViewWeights, t: f32) -> Hit {
+    var h: Hit;
+    h.t = t;
+    h.colour = vec4<f32>(0.0);
+    h.occlusion = 0.0;
+    for (var i = 0u; i < 3u; i++) {
+        let s = sample_view(w.views[i], t);
+        h.colour += w.weights[i] * s.colour;
+        h.occlusion += w.weights[i] * s.colour.a * s.data.y;
+    }
+    h.found = h.colour.a >= 0.5;
+    return h;
+}
+
+// Billboard (the related work's baseline): the nearest view on the plane through the centre
+// facing that view; no depth.
+fn reconstruct_billboard(w: ViewWeights) -> Hit {
+    var best = 0u;
+    for (var i = 1u; i < 3u; i++) {
+        if (w.weights[i] > w.weights[best]) {
+            best = i;
+        }
+    }
+    let back = lf_views[w.views[best]].back.xyz;
+    let denom = dot(g_ray, back);
+    var h: Hit;
+    h.found = false;
+    if (abs(denom) < 1e-6) {
+        return h;
+    }
+    let t = -dot(g_eye, back) / denom;
+    let s = sample_view(w.views[best], t);
+    h.found = s.colour.a >= 0.5;
+    h.t = t;
+    h.colour = s.colour;
+    h.occlusion = s.colour.a * s.data.y;
+    return h;
+}
+
+// Iterative reconstruction (Todt et al.; Fang et al. eq. 4-5): project the estimate into the
+// three views, read their depths, move the estimate to the weighted mean of their surface
+// points along the ray; stop when it moves less than the tolerance or after the most
+// iterations. Returns (t_j, t_{j-1}); t stays inside [t_in, t_out], so it cannot diverge.
+fn iterate(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> vec2<f32> {
+    var t = t_start;
+    var previous = t_start;
+    for (var k = 0u; k < species.counts.y; k++) {
+        var next = 0.0;
+        for (var i = 0u; i < 3u; i++) {
+            next += w.weights[i] * sample_view(w.views[i], t).surface_t;
+        }
+        previous = t;
+        t = clamp(next, t_in, t_out);
+        if (abs(t - previous) < species.params.x) {
+            break;
+        }
+    }
+    return vec2<f32>(t, previous);
+}
+
+fn reconstruct_iterative(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> Hit {
+    return blend_at(w, iterate(w, t_start, t_in, t_out).x);
+}
+
+// Ray casting (Todt et al.; Fang et al. eq. 6): march from t_from to t_to in equal steps; a
+// view hits where the point crosses its stored surface (from in front to behind, or, marching
+// backwards from behind, to in front), refined by interpolating between the last two steps.
+// Views that never hit are dropped and the others' weights renormalised (eq. 7).
+fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: bool) -> Hit {
+    var hit_t = vec3<f32>(0.0);
+    var hit = vec3<bool>(false, false, false);
+    var previous: vec3<f32>;
+    var start_behind: vec3<bool>;
+    for (var i = 0u; i < 3u; i++) {
+        previous[i] = sample_view(w.views[i], t_from).behind;
+        start_behind[i] = previous[i] >= 0.0 && !start_in_front;
+        if (start_in_front) {
+            previous[i] = min(previous[i], -1e-6);
+        }
+    }
+    let dt = (t_to - t_from) / f32(steps);
+    for (var k = 1u; k <= steps; k++) {
+        let t = t_from + f32(k) * dt;
+        for (var i = 0u; i < 3u; i++) {
+            if (hit[i]) {
+                continue;
+            }
+            let g = sample_view(w.views[i], t).behind;
+            if ((g >= 0.0) != start_behind[i]) {
+                // The crossing lies between the last two steps: linear interpolation of g.
+                let f = clamp(previous[i] / (previous[i] - g), 0.0, 1.0);
+                hit_t[i] = t - dt + f * dt;
+                hit[i] = true;
+            }
+            previous[i] = g;
+        }
+        if (all(hit)) {
+            break;
+        }
+    }
+    var h: Hit;
+    var total = 0.0;
+    h.t = 0.0;
+    h.colour = vec4<f32>(0.0);
+    h.occlusion = 0.0;
+    for (var i = 0u; i < 3u; i++) {
+        if (hit[i]) {
+            let s = sample_view(w.views[i], hit_t[i]);
+            total += w.weights[i];
+            h.t += w.weights[i] * hit_t[i];
+            h.colour += w.weights[i] * s.colour;
+            h.occlusion += w.weights[i] * s.colour.a * s.data.y;
+        }
+    }
+    h.found = total > 0.0;
+    if (h.found) {
+        h.t /= total;
+        h.colour /= total;
+        h.occlusion /= total;
+        h.found = h.colour.a > 0.0;
+    }
+    return h;
+}
+
+fn reconstruct_raycast(w: ViewWeights, t_in: f32, t_out: f32) -> Hit {
+    return march(w, t_in, t_out, species.counts.z, true);
+}
+
+// Iterative-raycasting (Fang et al., sec. 3.3): iterate; if the three views' surface points
+// agree within the threshold, the iterative answer stands; otherwise ray-cast from the last
+// estimate E_j, first in the direction E_{j-1} -> E_j, then, if that finds nothing, the other
+// way, with ray casting's step length.
+fn reconstruct_hybrid(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> Hit {
+    let est = iterate(w, t_start, t_in, t_out);
+    let t = est.x;
+    // The views agree when all of them see nothing at the estimate (the ray misses: the
+    // iterative answer, a discard, stands), or all see a surface within the threshold of it.
+    // Any other case (a silhouette, a concavity, a ghost) is ray-cast.
+    var disagreement = 0.0;
+    var seen = 0u;
+    var weighted = 0u;
+    for (var i = 0u; i < 3u; i++) {
+        if (w.weights[i] > 0.0) {
+            let s = sample_view(w.views[i], t);
+            weighted += 1u;
+            if (s.colour.a >= 0.5) {
+                seen += 1u;
+                disagreement = max(disagreement, abs(s.surface_t - t));
+            }
+        }
+    }
+    if (seen == 0u) {
+        var miss: Hit;
+        miss.found = false;
+        return miss;
+    }
+    if (seen == weighted && disagreement < species.params.y) {
+        return blend_at(w, t);
+    }
+    let chord = max(t_out - t_in, 1e-6);
+    let forward = est.x >= est.y;
+    var first_end = t_in;
+    var second_end = t_out;
+    if (forward) {
+        first_end = t_out;
+        second_end = t_in;
+    }
+    // Never more steps than a full ray cast; clamp before converting, so that no value of
+    // t (even NaN) can ask for an unbounded loop.
+    let max_steps = f32(species.counts.z);
+    let n1 = u32(clamp(ceil(abs(first_end - t) / chord * max_steps), 1.0, max_steps));
+    var h = march(w, t, first_end, n1, false);
+    if (!h.found) {
+        let n2 = u32(clamp(ceil(abs(second_end - t) / chord * max_steps), 1.0, max_steps));
+        h = march(w, t, second_end, n2, false);
+    }
+    return h;
+}
+
+struct ImpostorOut {
+    @location(0) colour: vec4<f32>,
+    @builtin(frag_depth) depth: f32,
+};
+
+@fragment
+fn fs_main(in: ProxyOut) -> ImpostorOut {
+    // Eye and ray in the tree's local frame (bounding sphere = unit sphere).
+    g_eye = unrotate_yaw(-in.centre, in.yaw) / in.radius;
+    g_ray = normalize(unrotate_yaw(in.rel_pos, in.yaw));
+    g_lod = in.lod;
+    // Where the ray crosses the sphere; the segment before the eye does not count.
+    let b = dot(g_eye, g_ray);
+    let c = dot(g_eye, g_eye) - 1.0;
+    let disc = b * b - c;
+    if (disc <= 0.0) {
+        discard;
+    }
+    let root = sqrt(disc);
+    let t_in = max(-b - root, 0.0);
+    let t_out = -b + root;
+    if (t_out <= t_in) {
+        discard;
+    }
+    let w = view_weights(species.counts.x, g_eye);
+    // E: the ray meets the plane through the centre facing the eye (clamped into the sphere).
+    let towards_eye = clamp_to_hemisphere(g_eye);
+    let facing = dot(g_ray, towards_eye);
+    var t_start = 0.5 * (t_in + t_out);
+    if (abs(facing) > 1e-6) {
+        t_start = clamp(-dot(g_eye, towards_eye) / facing, t_in, t_out);
+    }
+    var h: Hit;
+    if (MODE == 1u) {
+        h = reconstruct_billboard(w);
+    } else if (MODE == 2u) {
+        h = reconstruct_iterative(w, t_start, t_in, t_out);
+    } else if (MODE == 3u) {
+        h = reconstruct_raycast(w, t_in, t_out);
+    } else {
+        h = reconstruct_hybrid(w, t_start, t_in, t_out);
+    }
+    if (!h.found) {
+        discard;
+    }
+    let albedo = h.colour.rgb / max(h.colour.a, 1e-4);
+    let occlusion = h.occlusion / max(h.colour.a, 1e-4);
+    let local = g_eye + h.t * g_ray;
+    let rel = in.centre + rotate_yaw(local * in.radius, in.yaw);
+    let clip = frame.view_proj * vec4<f32>(rel, 1.0);
+    var out: ImpostorOut;
+    out.colour = vec4<f32>(tonemap(apply_haze(tree_radiance(albedo, clamp(occlusion, 0.0, 1.0)), length(rel))), 1.0);
+    out.depth = clamp(clip.z / clip.w, 0.0, 1.0);
+    return out;
+}

@@ -1,0 +1,56 @@
+//! Cooking the light fields a scene needs, through the on-disk cache, with a line per species.
+
+use crate::gpu::GpuContext;
+use crate::lightfield::{cook, CookReport, LightFieldBake};
+use crate::scene::Scene;
+use std::path::{Path, PathBuf};
+
+/// Environment variable naming the light field cache folder.
+pub const CACHE_ENV: &str = "SYLVA_CACHE";
+
+/// The cache folder: `SYLVA_CACHE`, else `cache/lightfields` under the current folder.
+pub fn default_cache_dir() -> PathBuf {
+    std::env::var_os(CACHE_ENV).map_or_else(|| PathBuf::from("cache/lightfields"), PathBuf::from)
+}
+
+/// One species' cooked light field and how it was obtained.
+pub struct Cooked {
+    /// Species name.
+    pub species: String,
+    /// The light field.
+    pub bake: LightFieldBake,
+    /// Time, memory, cache hit.
+    pub report: CookReport,
+}
+
+impl Cooked {
+    /// The line `sylva bake` prints.
+    pub fn describe(&self) -> String {
+        let s = &self.bake.settings;
+        let how = if self.report.from_cache { "loaded from the cache" } else { "baked" };
+        format!(
+            "{}: {} views at {r}×{r}, {}-bit depth, {how} in {:.2} s, {:.1} MiB of textures with mipmaps",
+            self.species,
+            s.layout.count(),
+            s.depth_bits,
+            self.report.seconds,
+            self.report.texture_bytes as f64 / (1 << 20) as f64,
+            r = s.resolution,
+        )
+    }
+}
+
+/// Cooks every species of `scene` that trees use (in species order; unused species get a
+/// light field too, so indices match).
+pub fn cook_scene(ctx: &GpuContext, scene: &Scene, cache_dir: Option<&Path>) -> Vec<Cooked> {
+    scene
+        .species
+        .iter()
+        .map(|s| {
+            let (bake, report) = cook(&ctx.device, &ctx.queue, &s.name, &s.model, scene.bake, cache_dir);
+            let cooked = Cooked { species: s.name.clone(), bake, report };
+            tracing::info!("light field {}", cooked.describe());
+            cooked
+        })
+        .collect()
+}

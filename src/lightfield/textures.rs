@@ -1,0 +1,240 @@
+//! Serving a cooked light field: texture arrays (one layer per view) with mipmaps, and the
+//! views' camera frames, as group 1 of impostor.wgsl. Also `cook`, which bakes through the
+//! cache.
+
+use super::bake::{self, BakeSettings, LightFieldBake, COLOR_FORMAT, DATA_FORMAT};
+use super::cache;
+use crate::forest::TreeModel;
+use bytemuck::{Pod, Zeroable};
+use half::f16;
+use std::path::Path;
+use std::time::Instant;
+use wgpu::util::DeviceExt;
+
+/// Keep in sync with `ViewFrame` in shaders/impostor.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct ViewFrame {
+    right: [f32; 4],
+    up: [f32; 4],
+    back: [f32; 4],
+}
+
+/// How a light field was obtained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CookReport {
+    /// Loaded from the cache rather than baked.
+    pub from_cache: bool,
+    /// Seconds spent (baking or loading).
+    pub seconds: f64,
+    /// GPU memory of its textures with mipmaps, bytes.
+    pub texture_bytes: u64,
+}
+
+/// The light field of `model` with `settings`: from `cache_dir` when a bake of the same inputs
+/// is there, else baked on `device` (and stored, when a cache is given).
+pub fn cook(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    name: &str,
+    model: &TreeModel,
+    settings: BakeSettings,
+    cache_dir: Option<&Path>,
+) -> (LightFieldBake, CookReport) {
+    let start = Instant::now();
+    let file = cache_dir.map(|dir| cache::path(dir, name, &cache::key(model, &settings)));
+    if let Some(bake) = file.as_deref().and_then(|f| cache::load(f, &settings)) {
+        let report = CookReport { from_cache: true, seconds: start.elapsed().as_secs_f64(), texture_bytes: bake.texture_bytes() };
+        return (bake, report);
+    }
+    let bake = bake::bake(device, queue, model, settings);
+    if let Some(f) = &file
+        && let Err(e) = cache::store(f, &bake)
+    {
+        tracing::warn!("could not cache the light field of {name} in {}: {e}", f.display());
+    }
+    let report = CookReport { from_cache: false, seconds: start.elapsed().as_secs_f64(), texture_bytes: bake.texture_bytes() };
+    (bake, report)
+}
+
+/// sRGB byte → linear, and back.
+fn srgb_to_linear(v: u8) -> f32 {
+    let c = f32::from(v) / 255.0;
+    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+}
+fn linear_to_srgb(c: f32) -> u8 {
+    let c = c.clamp(0.0, 1.0);
+    let s = if c <= 0.0031308 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
+    (s * 255.0).round() as u8
+}
+
+/// The next mip level of one view: colour averaged premultiplied in linear light, depth and
+/// δ averaged over covered texels only (uncovered stays at depth 1, the far side).
+fn downsample(color: &[u8], data: &[u16], side: usize, lut: &[f32; 256]) -> (Vec<u8>, Vec<u16>) {
+    let half_side = (side / 2).max(1);
+    let mut c_out = Vec::with_capacity(half_side * half_side * 4);
+    let mut d_out = Vec::with_capacity(half_side * half_side * 2);
+    for y in 0..half_side {
+        for x in 0..half_side {
+            let mut acc = [0.0f32; 4];
+            let (mut depth, mut occ) = (0.0f32, 0.0f32);
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (sx, sy) = ((2 * x + dx).min(side - 1), (2 * y + dy).min(side - 1));
+                let i = sy * side + sx;
+                let a = f32::from(color[4 * i + 3]) / 255.0;
+                for k in 0..3 {
+                    acc[k] += lut[color[4 * i + k] as usize] * a;
+                }
+                acc[3] += a;
+                depth += a * f16::from_bits(data[2 * i]).to_f32();
+                occ += a * f16::from_bits(data[2 * i + 1]).to_f32();
+            }
+            let a = acc[3] / 4.0;
+            for v in &acc[..3] {
+                c_out.push(if acc[3] > 0.0 { linear_to_srgb(v / acc[3]) } else { 0 });
+            }
+            c_out.push((a * 255.0).round() as u8);
+            let (d, o) = if acc[3] > 0.0 { (depth / acc[3], occ / acc[3]) } else { (1.0, 1.0) };
+            d_out.push(f16::from_f32(d).to_bits());
+            d_out.push(f16::from_f32(o).to_bits());
+        }
+    }
+    (c_out, d_out)
+}
+
+/// A light field on the GPU.
+pub struct LightFieldTextures {
+    /// Group 1 of impostor.wgsl.
+    pub bind_group: wgpu::BindGroup,
+    /// Mip levels per view.
+    pub mip_levels: u32,
+}
+
+/// The layout of group 1 of impostor.wgsl.
+pub fn bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    let texture = |binding| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable: true },
+            view_dimension: wgpu::TextureViewDimension::D2Array,
+            multisampled: false,
+        },
+        count: None,
+    };
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("light field"),
+        entries: &[
+            texture(0),
+            texture(1),
+            wgpu::BindGroupLayoutEntry {
+                binding: 2,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 3,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            },
+        ],
+    })
+}
+
+impl LightFieldTextures {
+    /// Uploads `bake` with its mipmaps.
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, layout: &wgpu::BindGroupLayout, bake: &LightFieldBake) -> Self {
+        let s: BakeSettings = bake.settings;
+        let (views, res) = (s.layout.count(), s.resolution as usize);
+        let mip_levels = s.resolution.trailing_zeros() + 1;
+        let texture = |label, format| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { width: s.resolution, height: s.resolution, depth_or_array_layers: views },
+                mip_level_count: mip_levels,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            })
+        };
+        let (color_tex, data_tex) = (texture("light field colour", COLOR_FORMAT), texture("light field data", DATA_FORMAT));
+        let lut: [f32; 256] = std::array::from_fn(|i| srgb_to_linear(i as u8));
+        let texels = res * res;
+        for v in 0..views as usize {
+            let mut color = bake.color[v * texels * 4..(v + 1) * texels * 4].to_vec();
+            let mut data = bake.data[v * texels * 2..(v + 1) * texels * 2].to_vec();
+            let mut side = res;
+            for level in 0..mip_levels {
+                let write = |tex: &wgpu::Texture, bytes: &[u8]| {
+                    queue.write_texture(
+                        wgpu::TexelCopyTextureInfo { texture: tex, mip_level: level, origin: wgpu::Origin3d { x: 0, y: 0, z: v as u32 }, aspect: wgpu::TextureAspect::All },
+                        bytes,
+                        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * side as u32), rows_per_image: None },
+                        wgpu::Extent3d { width: side as u32, height: side as u32, depth_or_array_layers: 1 },
+                    );
+                };
+                write(&color_tex, &color);
+                write(&data_tex, bytemuck::cast_slice(&data));
+                if side > 1 {
+                    (color, data) = downsample(&color, &data, side, &lut);
+                    side /= 2;
+                }
+            }
+        }
+        let frames: Vec<ViewFrame> = (0..views)
+            .map(|v| {
+                let b = s.layout.basis(v);
+                let f = |d: glam::DVec3| [d.x as f32, d.y as f32, d.z as f32, 0.0];
+                ViewFrame { right: f(b.right), up: f(b.up), back: f(b.back) }
+            })
+            .collect();
+        let frames = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("light field views"),
+            contents: bytemuck::cast_slice(&frames),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("light field"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
+        });
+        let array_view = |t: &wgpu::Texture| t.create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
+        let (cv, dv) = (array_view(&color_tex), array_view(&data_tex));
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("light field"),
+            layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&cv) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&dv) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&sampler) },
+                wgpu::BindGroupEntry { binding: 3, resource: frames.as_entire_binding() },
+            ],
+        });
+        LightFieldTextures { bind_group, mip_levels }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn downsampling_keeps_coverage_and_ignores_empty_texels() {
+        let lut: [f32; 256] = std::array::from_fn(|i| srgb_to_linear(i as u8));
+        // 2×2: one covered red texel at depth 0.25, three empty (depth 1).
+        let color = [255, 0, 0, 255, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+        let one = f16::from_f32(1.0).to_bits();
+        let data = [f16::from_f32(0.25).to_bits(), f16::from_f32(0.5).to_bits(), one, one, one, one, one, one];
+        let (c, d) = downsample(&color, &data, 2, &lut);
+        assert_eq!(c, vec![255, 0, 0, 64]);
+        assert_eq!(f16::from_bits(d[0]).to_f32(), 0.25);
+        assert_eq!(f16::from_bits(d[1]).to_f32(), 0.5);
+        assert_eq!(linear_to_srgb(srgb_to_linear(200)), 200);
+    }
+}
