@@ -179,17 +179,29 @@ fn reconstruct_billboard(w: ViewWeights) -> Hit {
 // Iterative reconstruction (Todt et al.; Fang et al. eq. 4-5): project the estimate into the
 // three views, read their depths, move the estimate to the weighted mean of their surface
 // points along the ray; stop when it moves less than the tolerance or after the most
-// iterations. Returns (t_j, t_{j-1}); t stays inside [t_in, t_out], so it cannot diverge.
+// iterations. Unlike the paper, a view that sees nothing at the estimate (depth = background)
+// gets no vote and the others' weights are renormalised: its "surface" would be the far side
+// of the sphere, which drags the estimate off the tree; measured, this lowers the error at no
+// cost. Returns (t_j, t_{j-1}); t stays inside [t_in, t_out], so it cannot diverge, and the
+// loop is bounded, so an estimate oscillating between two depths simply stops.
 fn iterate(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> vec2<f32> {
     var t = t_start;
     var previous = t_start;
     for (var k = 0u; k < species.counts.y; k++) {
         var next = 0.0;
+        var total = 0.0;
         for (var i = 0u; i < 3u; i++) {
-            next += w.weights[i] * sample_view(w.views[i], t).surface_t;
+            let s = sample_view(w.views[i], t);
+            if (s.colour.a >= 0.5) {
+                next += w.weights[i] * s.surface_t;
+                total += w.weights[i];
+            }
+        }
+        if (total <= 0.0) {
+            break;
         }
         previous = t;
-        t = clamp(next, t_in, t_out);
+        t = clamp(next / total, t_in, t_out);
         if (abs(t - previous) < species.params.x) {
             break;
         }
@@ -202,14 +214,19 @@ fn reconstruct_iterative(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) ->
 }
 
 // Ray casting (Todt et al.; Fang et al. eq. 6): march from t_from to t_to in equal steps; a
-// view hits where the point crosses its stored surface (from in front to behind, or, marching
-// backwards from behind, to in front), refined by interpolating between the last two steps.
+// view hits where the point crosses its stored surface: from in front to at most `slack`
+// behind it (or, marching backwards from at most `slack` behind, to in front). Entering the
+// region behind a surface from the side (deeper than `slack` at once) is no hit: that view
+// cannot see the point. The hit is refined by interpolating between the last two steps.
 // Views that never hit are dropped and the others' weights renormalised (eq. 7).
 fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: bool) -> Hit {
     var hit_t = vec3<f32>(0.0);
     var hit = vec3<bool>(false, false, false);
     var previous: vec3<f32>;
     var start_behind: vec3<bool>;
+    let dt = (t_to - t_from) / f32(steps);
+    // A step moves a point by at most |dt| / 2 in any view's depth; one texel of slack more.
+    let slack = 0.5 * abs(dt) + 2.0 / f32(species.counts.w);
     for (var i = 0u; i < 3u; i++) {
         previous[i] = sample_view(w.views[i], t_from).behind;
         start_behind[i] = previous[i] >= 0.0 && !start_in_front;
@@ -217,7 +234,6 @@ fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: boo
             previous[i] = min(previous[i], -1e-6);
         }
     }
-    let dt = (t_to - t_from) / f32(steps);
     for (var k = 1u; k <= steps; k++) {
         let t = t_from + f32(k) * dt;
         for (var i = 0u; i < 3u; i++) {
@@ -226,10 +242,24 @@ fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: boo
             }
             let g = sample_view(w.views[i], t).behind;
             if ((g >= 0.0) != start_behind[i]) {
-                // The crossing lies between the last two steps: linear interpolation of g.
-                let f = clamp(previous[i] / (previous[i] - g), 0.0, 1.0);
-                hit_t[i] = t - dt + f * dt;
-                hit[i] = true;
+                // The sample on the behind side must lie just behind the surface.
+                let behind_side = select(g, previous[i], start_behind[i]);
+                let front_side = select(previous[i], g, start_behind[i]);
+                if (behind_side <= slack) {
+                    // Interpolate g linearly between the steps; an empty texel (g = -1) on
+                    // the front side gives no slope, so the hit stays at the covered step.
+                    var f = 1.0;
+                    if (front_side > -1.0) {
+                        f = clamp(previous[i] / (previous[i] - g), 0.0, 1.0);
+                    } else if (start_behind[i]) {
+                        f = 0.0;
+                    }
+                    hit_t[i] = t - dt + f * dt;
+                    hit[i] = true;
+                } else if (start_behind[i]) {
+                    // Left the region behind this view's surface through its side: no hit.
+                    start_behind[i] = false;
+                }
             }
             previous[i] = g;
         }
@@ -289,11 +319,19 @@ fn reconstruct_hybrid(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> Hi
         }
     }
     if (seen == 0u) {
-        var miss: Hit;
-        miss.found = false;
-        return miss;
+        // Nothing at the estimate: a miss, unless some view saw something where the
+        // iteration started (the ray may cross a thin part the iteration slid off).
+        var at_start = 0.0;
+        for (var i = 0u; i < 3u; i++) {
+            at_start = max(at_start, sample_view(w.views[i], t_start).colour.a);
+        }
+        if (at_start < 0.5) {
+            var miss: Hit;
+            miss.found = false;
+            return miss;
+        }
     }
-    if (seen == weighted && disagreement < species.params.y) {
+    if (seen > 0u && seen == weighted && disagreement < species.params.y) {
         return blend_at(w, t);
     }
     let chord = max(t_out - t_in, 1e-6);

@@ -5,6 +5,7 @@
 //! `--adapter` or `SYLVA_ADAPTER` picks an adapter by a part of its name or by backend.
 
 use crate::budget::AdapterReport;
+use std::sync::mpsc;
 
 /// Environment variable that picks an adapter, like `--adapter`.
 pub const ADAPTER_ENV: &str = "SYLVA_ADAPTER";
@@ -121,4 +122,25 @@ pub fn create_headless(wanted: Option<&str>) -> Result<GpuContext, GpuError> {
     };
     tracing::info!("adapter: {}, driver {}", describe(&info), report.driver);
     Ok(GpuContext { adapter, device, queue, info: report })
+}
+
+/// Maps a read-back buffer of `rows` rows of `padded_row` bytes, waits for the GPU, and
+/// returns the first `row` bytes of each row (zeros if mapping failed).
+pub fn read_rows(device: &wgpu::Device, buffer: &wgpu::Buffer, padded_row: u32, row: u32, rows: u32) -> Vec<u8> {
+    let slice = buffer.slice(..);
+    let (tx, rx) = mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    let _ = device.poll(wgpu::PollType::wait_indefinitely());
+    let row = row as usize;
+    let mut pixels = Vec::with_capacity(row * rows as usize);
+    if let (Ok(Ok(())), Ok(view)) = (rx.recv(), slice.get_mapped_range()) {
+        for r in view.chunks(padded_row as usize) {
+            pixels.extend_from_slice(&r[..row]);
+        }
+    }
+    buffer.unmap();
+    pixels.resize(row * rows as usize, 0);
+    pixels
 }

@@ -12,6 +12,7 @@ pub mod forest;
 pub mod lighting;
 pub mod lightfield;
 pub mod render;
+pub mod report;
 pub mod scenario;
 pub mod scene;
 pub mod sun;

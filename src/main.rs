@@ -61,6 +61,11 @@ enum Command {
         #[arg(long)]
         adapter: Option<String>,
     },
+    /// Measure the trees' rendering: see `sylva report error-vs-time --help`.
+    Report {
+        #[command(subcommand)]
+        kind: ReportKind,
+    },
     /// Load and validate a scenario and print what it contains.
     Check {
         /// The scenario file (RON).
@@ -77,6 +82,34 @@ enum Command {
         /// UTC time, RFC 3339 (e.g. 2026-06-21T17:00:00Z).
         #[arg(long, value_parser = scenario::parse_utc)]
         utc: time::OffsetDateTime,
+    },
+}
+
+#[derive(Subcommand)]
+enum ReportKind {
+    /// Reconstruction error against GPU time for every tree mode and setting, per species:
+    /// report.json, report.md and error_vs_time.svg.
+    ErrorVsTime {
+        /// The scenario file (RON); its species and light field settings are measured.
+        scenario: PathBuf,
+        /// Output folder [default: out/<scenario name>/report/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Image side in pixels.
+        #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(16..=2048))]
+        size: u32,
+        /// Renders per measurement; the median GPU time is kept.
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100))]
+        repeats: u32,
+        /// Only each mode's default and three directions (a quick check).
+        #[arg(long)]
+        quick: bool,
+        /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// GPU adapter, as for `fly`.
+        #[arg(long)]
+        adapter: Option<String>,
     },
 }
 
@@ -138,6 +171,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", c.describe());
             }
             println!("cache: {}", dir.display());
+        }
+        Command::Report { kind: ReportKind::ErrorVsTime { scenario, out, size, repeats, quick, cache, adapter } } => {
+            let (_, scene) = load_scene(&scenario)?;
+            if scene.species.is_empty() {
+                anyhow::bail!("{}: the scenario declares no species to measure", scenario.display());
+            }
+            let ctx = gpu::create_headless(adapter.as_deref())?;
+            println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
+            let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name).join("report"));
+            let options = sylva::report::ReportOptions { size, repeats, quick };
+            let images = out_dir.join("images");
+            let report = sylva::report::error_vs_time(&ctx, &scene, options, Some(&cache.unwrap_or_else(default_cache_dir)), Some(&images));
+            std::fs::create_dir_all(&out_dir).with_context(|| out_dir.display().to_string())?;
+            let write = |name: &str, text: String| std::fs::write(out_dir.join(name), text).with_context(|| out_dir.join(name).display().to_string());
+            write("report.json", serde_json::to_string_pretty(&report)?)?;
+            write("report.md", report.markdown())?;
+            write("error_vs_time.svg", sylva::report::plot::svg(&report))?;
+            println!("{}", report.markdown());
+            println!("wrote report.json, report.md and error_vs_time.svg to {}", out_dir.display());
         }
         Command::Check { scenario } => {
             let (scenario, scene) = load_scene(&scenario)?;

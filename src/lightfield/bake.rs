@@ -7,7 +7,6 @@ use super::views::ViewLayout;
 use crate::forest::{Bounds, TreeModel, TreeVertex};
 use bytemuck::{Pod, Zeroable};
 use half::f16;
-use std::sync::mpsc;
 use wgpu::util::DeviceExt;
 
 /// Colour format of a baked view: sRGB albedo, alpha = coverage.
@@ -277,8 +276,8 @@ pub fn bake(device: &wgpu::Device, queue: &wgpu::Queue, model: &TreeModel, setti
         }
     }
     queue.submit([encoder.finish()]);
-    let color_bytes = read_rows(device, &color_back, row, 4 * res);
-    let data_bytes = read_rows(device, &data_back, row, 4 * res);
+    let color_bytes = crate::gpu::read_rows(device, &color_back, row, 4 * res, views * res);
+    let data_bytes = crate::gpu::read_rows(device, &data_back, row, 4 * res, views * res);
     let mut data: Vec<u16> = bytemuck::cast_slice(&data_bytes).to_vec();
     if settings.depth_bits == 8 {
         for d in data.iter_mut().step_by(2) {
@@ -287,24 +286,6 @@ pub fn bake(device: &wgpu::Device, queue: &wgpu::Queue, model: &TreeModel, setti
         }
     }
     LightFieldBake { settings, bounds, color: color_bytes, data }
-}
-
-/// Maps a read-back buffer and strips each row's padding.
-fn read_rows(device: &wgpu::Device, buffer: &wgpu::Buffer, padded_row: u32, row: u32) -> Vec<u8> {
-    let slice = buffer.slice(..);
-    let (tx, rx) = mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    let _ = device.poll(wgpu::PollType::wait_indefinitely());
-    let mut out = Vec::new();
-    if let (Ok(Ok(())), Ok(view)) = (rx.recv(), slice.get_mapped_range()) {
-        for r in view.chunks(padded_row as usize) {
-            out.extend_from_slice(&r[..row as usize]);
-        }
-    }
-    buffer.unmap();
-    out
 }
 
 fn bake_pipeline(device: &wgpu::Device, model_layout: &wgpu::BindGroupLayout, view_layout: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {

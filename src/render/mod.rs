@@ -187,9 +187,12 @@ impl Renderer {
         &self.plan
     }
 
-    /// Replaces the view settings (draw distance, haze, exposure…); no GPU work.
-    pub fn set_settings(&mut self, settings: RenderDesc) {
+    /// Replaces the view settings (draw distance, haze, exposure, impostor parameters…); a
+    /// new tree mode builds its pipeline the first time.
+    pub fn set_settings(&mut self, device: &wgpu::Device, settings: RenderDesc) {
+        let mode = settings.trees;
         self.settings = settings;
+        self.set_tree_mode(device, mode);
     }
 
     /// Records one frame of `scene` into `encoder`. With a `timer`, each pass is timed on the
@@ -210,16 +213,46 @@ impl Renderer {
         self.sky.record(encoder, targets.color, &self.frame_bind_group, sky_writes);
         let terrain_writes = timer.as_deref_mut().map(|t| t.pass("terrain"));
         self.terrain.record(encoder, targets.color, targets.depth, &self.frame_bind_group, terrain_writes);
-        let mut trees_drawn = 0;
-        if let Some(forest) = &mut self.forest {
-            let aspect = f64::from(targets.size.0) / f64::from(targets.size.1);
-            let far = self.settings.draw_distance_m;
-            let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
-            let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(targets.size.1);
-            trees_drawn = forest.prepare(queue, scene, input, &frustum, far, &self.settings.impostor, pixel_angle);
-            let forest_writes = timer.as_deref_mut().map(|t| t.pass("forest"));
-            forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, forest_writes);
-        }
+        let trees_drawn = self.record_forest(queue, encoder, scene, input, targets, timer);
         FrameStats { terrain, trees_drawn }
+    }
+
+    /// Records only the trees, over the colour and depth already in `targets` (which the host
+    /// has drawn or cleared: depth uses reversed Z, so clear it to 0). For hosts that draw
+    /// their own terrain and sky, and for measuring the trees alone. Returns the trees drawn.
+    pub fn render_forest(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        scene: &Scene,
+        input: &FrameInput,
+        targets: &RenderTargets<'_>,
+        timer: Option<&mut GpuTimer>,
+    ) -> u64 {
+        let uniforms = FrameUniforms::new(input, &self.settings, targets.size);
+        queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
+        self.record_forest(queue, encoder, scene, input, targets, timer)
+    }
+
+    fn record_forest(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        scene: &Scene,
+        input: &FrameInput,
+        targets: &RenderTargets<'_>,
+        mut timer: Option<&mut GpuTimer>,
+    ) -> u64 {
+        let Some(forest) = &mut self.forest else {
+            return 0;
+        };
+        let aspect = f64::from(targets.size.0) / f64::from(targets.size.1);
+        let far = self.settings.draw_distance_m;
+        let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
+        let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(targets.size.1);
+        let drawn = forest.prepare(queue, scene, input, &frustum, far, &self.settings.impostor, pixel_angle);
+        let writes = timer.as_deref_mut().map(|t| t.pass("forest"));
+        forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, writes);
+        drawn
     }
 }
