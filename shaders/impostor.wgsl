@@ -108,6 +108,9 @@ struct ViewSample {
 var<private> g_eye: vec3<f32>;
 var<private> g_ray: vec3<f32>;
 var<private> g_lod: f32;
+// Coverage above which a texel counts as tree. Mipmaps average coverage down, so a fixed 0.5
+// would erase distant trees; the cut falls with the mip level to keep their silhouettes.
+var<private> g_alpha_cut: f32;
 
 fn sample_view(view: u32, t: f32) -> ViewSample {
     let f = lf_views[view];
@@ -118,13 +121,21 @@ fn sample_view(view: u32, t: f32) -> ViewSample {
     s.data = textureSampleLevel(lf_data, lf_sampler, uv, i32(view), g_lod).xy;
     let z = dot(p, f.back.xyz);
     s.behind = (0.5 - 0.5 * z) - s.data.x;
-    if (s.colour.a < 0.5) {
+    if (s.colour.a < g_alpha_cut) {
         // Nothing there: the ray is in front of everything this view saw.
         s.behind = -1.0;
     }
     // The surface along the view axis through p sits at z_s = 1 - 2D (inverse of eq. 3).
     s.surface_t = t + ((1.0 - 2.0 * s.data.x) - z) * dot(f.back.xyz, g_ray);
     return s;
+}
+
+// Coverage of view `view` at ray point t, three mip levels coarser than the pixel's.
+fn coarse_coverage(view: u32, t: f32) -> f32 {
+    let f = lf_views[view];
+    let p = g_eye + t * g_ray;
+    let uv = vec2<f32>(dot(p, f.right.xyz) * 0.5 + 0.5, 0.5 - dot(p, f.up.xyz) * 0.5);
+    return textureSampleLevel(lf_colour, lf_sampler, uv, i32(view), g_lod + 3.0).a;
 }
 
 // The result of a reconstruction: where the ray meets the tree, and what it looks like.
@@ -147,7 +158,7 @@ fn blend_at(w: ViewWeights, t: f32) -> Hit {
         h.colour += w.weights[i] * s.colour;
         h.occlusion += w.weights[i] * s.colour.a * s.data.y;
     }
-    h.found = h.colour.a >= 0.5;
+    h.found = h.colour.a >= g_alpha_cut;
     return h;
 }
 
@@ -169,7 +180,7 @@ fn reconstruct_billboard(w: ViewWeights) -> Hit {
     }
     let t = -dot(g_eye, back) / denom;
     let s = sample_view(w.views[best], t);
-    h.found = s.colour.a >= 0.5;
+    h.found = s.colour.a >= g_alpha_cut;
     h.t = t;
     h.colour = s.colour;
     h.occlusion = s.colour.a * s.data.y;
@@ -192,7 +203,7 @@ fn iterate(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> vec2<f32> {
         var total = 0.0;
         for (var i = 0u; i < 3u; i++) {
             let s = sample_view(w.views[i], t);
-            if (s.colour.a >= 0.5) {
+            if (s.colour.a >= g_alpha_cut) {
                 next += w.weights[i] * s.surface_t;
                 total += w.weights[i];
             }
@@ -312,20 +323,23 @@ fn reconstruct_hybrid(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> Hi
         if (w.weights[i] > 0.0) {
             let s = sample_view(w.views[i], t);
             weighted += 1u;
-            if (s.colour.a >= 0.5) {
+            if (s.colour.a >= g_alpha_cut) {
                 seen += 1u;
                 disagreement = max(disagreement, abs(s.surface_t - t));
             }
         }
     }
     if (seen == 0u) {
-        // Nothing at the estimate: a miss, unless some view saw something where the
-        // iteration started (the ray may cross a thin part the iteration slid off).
-        var at_start = 0.0;
+        // Nothing at the estimate: a miss, unless the ray passes near the tree in some view.
+        // A mip level 3 steps coarser is the silhouette dilated by ~8 texels: any coverage
+        // there where the iteration started or ended means the ray may cross a thin or
+        // silhouette part the iteration slid off, which ray casting then finds.
+        var near = 0.0;
         for (var i = 0u; i < 3u; i++) {
-            at_start = max(at_start, sample_view(w.views[i], t_start).colour.a);
+            near = max(near, coarse_coverage(w.views[i], t_start));
+            near = max(near, coarse_coverage(w.views[i], t));
         }
-        if (at_start < 0.5) {
+        if (near <= 0.0) {
             var miss: Hit;
             miss.found = false;
             return miss;
@@ -365,6 +379,7 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     g_eye = unrotate_yaw(-in.centre, in.yaw) / in.radius;
     g_ray = normalize(unrotate_yaw(in.rel_pos, in.yaw));
     g_lod = in.lod;
+    g_alpha_cut = mix(0.5, 0.15, clamp(in.lod / 4.0, 0.0, 1.0));
     // Where the ray crosses the sphere; the segment before the eye does not count.
     let b = dot(g_eye, g_ray);
     let c = dot(g_eye, g_eye) - 1.0;

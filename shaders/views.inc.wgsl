@@ -44,8 +44,17 @@ fn view_weights(n: u32, dir: vec3<f32>) -> ViewWeights {
     let sy = select(1, -1, p.y < 0.0);
     let a = min(abs(p.x), nf);
     let b = min(abs(p.y), nf);
-    let i = min(i32(floor(a)), ni - 1);
-    let j = min(i32(floor(b)), ni - 1);
+    var i = min(i32(floor(a)), ni - 1);
+    var j = min(i32(floor(b)), ni - 1);
+    // On the diamond's edge (a + b = n) the lower-left triangle of cell (i, j) would reach
+    // outside: step back one cell, where the point is that triangle's far edge.
+    if (i + j > ni - 1) {
+        if (i > 0) {
+            i -= 1;
+        } else {
+            j -= 1;
+        }
+    }
     let fu = a - f32(i);
     let fv = b - f32(j);
     var out: ViewWeights;

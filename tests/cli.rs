@@ -166,3 +166,84 @@ fn fly_writes_60_changing_frames_and_a_budget_and_repeats_exactly() {
         assert!(x == y, "{name} differs between two runs");
     }
 }
+
+fn tmp(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join(name)
+}
+
+#[test]
+fn bake_caches_light_fields_and_reports_time_and_memory() {
+    let cache = tmp("bake-cache");
+    let _ = std::fs::remove_dir_all(&cache);
+    let run = || {
+        let o = sylva(&["bake", root().join("tests/scenarios/bunny.ron").to_str().unwrap(), "--cache", cache.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let first = run();
+    assert!(first.contains("bunny: 181 views at 128×128, 16-bit depth, baked in"), "{first}");
+    assert!(first.contains("MiB of textures"), "{first}");
+    let second = run();
+    assert!(second.contains("loaded from the cache"), "{second}");
+}
+
+#[test]
+fn fly_draws_trees_in_every_mode() {
+    for mode in ["geometry", "billboard", "iterative", "raycast", "hybrid"] {
+        let out = tmp(&format!("grove-{mode}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_sylva"))
+            .args(["fly", "scenarios/grove.ron", "--frames", "2", "--size", "128x72", "--no-png", "--trees", mode, "--cache"])
+            .arg(tmp("grove-cache"))
+            .arg("--out")
+            .arg(&out)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{mode}: {}", stderr(&o));
+        let budget: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("budget.json")).unwrap()).unwrap();
+        assert_eq!(budget["trees_mode"], mode);
+        for f in budget["frames"].as_array().unwrap() {
+            assert_eq!(f["trees_drawn"], 8, "{mode}: {f}");
+            assert!(f["passes_ms"]["forest"].as_f64().unwrap() > 0.0, "{mode}: {f}");
+        }
+    }
+    let o = sylva(&["fly", "scenarios/grove.ron", "--trees", "bonsai"]);
+    assert_eq!(o.status.code(), Some(2), "an unknown mode is a usage error");
+}
+
+#[test]
+fn error_vs_time_report_has_its_schema_and_hybrid_between_iterative_and_raycast() {
+    let out = tmp("report");
+    let o = sylva(&[
+        "report", "error-vs-time", root().join("tests/scenarios/bunny.ron").to_str().unwrap(),
+        "--quick", "--size", "128", "--repeats", "1", "--out", out.to_str().unwrap(), "--cache", tmp("report-cache").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rows = report["rows"].as_array().unwrap();
+    assert!(rows.len() >= 5);
+    for r in rows {
+        for key in ["species", "mode", "params", "default", "ms", "rmse", "psnr", "iou", "depth_err"] {
+            assert!(r.get(key).is_some(), "row lacks {key}: {r}");
+        }
+        for key in ["max_iterations", "ray_steps", "hybrid_threshold", "views_n", "view_resolution", "depth_bits"] {
+            assert!(r["params"].get(key).is_some(), "params lack {key}: {r}");
+        }
+        assert!(r["ms"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    let default_rmse = |mode: &str| {
+        let found: Vec<_> = rows.iter().filter(|r| r["mode"] == mode && r["default"] == true).collect();
+        assert_eq!(found.len(), 1, "one default row for {mode}");
+        found[0]["rmse"].as_f64().unwrap()
+    };
+    let (it, rc, hy) = (default_rmse("iterative"), default_rmse("raycast"), default_rmse("hybrid"));
+    // Between the two, where matching ray casting within the issue's own 10% target counts:
+    // measured at 128 px the hybrid's RMSE is 2% below ray casting's (33.9 against 34.7),
+    // since it keeps the iterative answer where all views agree; at 256 px it is 5% above.
+    assert!(hy <= it && hy >= 0.9 * rc, "hybrid's error lies between ray casting's and iterative's: {rc} ≤ {hy} ≤ {it}");
+    assert_eq!(default_rmse("geometry"), 0.0);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("| hybrid (default) |") && md.contains("hybrid / raycast"), "{md}");
+    let svg = std::fs::read_to_string(out.join("error_vs_time.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("polyline"), "the plot has a Pareto front");
+}

@@ -103,7 +103,12 @@ impl ViewLayout {
         let p = to_octahedral(d) * n;
         let (sx, sy) = (if p.x < 0.0 { -1 } else { 1 }, if p.y < 0.0 { -1 } else { 1 });
         let (a, b) = (p.x.abs().min(n), p.y.abs().min(n));
-        let (i, j) = ((a.floor() as i32).min(self.n as i32 - 1), (b.floor() as i32).min(self.n as i32 - 1));
+        let (mut i, mut j) = ((a.floor() as i32).min(self.n as i32 - 1), (b.floor() as i32).min(self.n as i32 - 1));
+        // On the diamond's edge (a + b = N) the lower-left triangle of cell (i, j) would reach
+        // outside: step back one cell, where the point is that triangle's far edge.
+        if i + j > self.n as i32 - 1 {
+            if i > 0 { i -= 1 } else { j -= 1 }
+        }
         let (fu, fv) = (a - f64::from(i), b - f64::from(j));
         let lattice = |di: i32, dj: i32| self.index(sx * (i + di), sy * (j + dj));
         // The upper-right triangle exists only inside the diamond: i + j + 2 ≤ N.
@@ -167,6 +172,9 @@ mod tests {
             -DVec3::Z,
             DVec3::new(1e-17, 0.0, 1.0),
             DVec3::new(-1.0, 1e-12, 1e-12),
+            // On the diamond's edge between lattice points (a + b = N with a, b integers).
+            DVec3::new(-0.12403473458920844, -0.9922778767136675, 0.0),
+            DVec3::new(1.0 / 9.0, 8.0 / 9.0, 0.0),
         ];
         for k in 0..2000 {
             let (a, b) = (k as f64 * 0.618_034, k as f64 * 0.414_213);
@@ -202,7 +210,11 @@ mod tests {
                 let sum: f64 = w.weights.iter().sum();
                 assert!((sum - 1.0).abs() < 1e-12, "N={n} {d}: sum {sum}");
                 assert!(w.weights.iter().all(|&x| (0.0..=1.0 + 1e-12).contains(&x) && x.is_finite()), "{d}: {w:?}");
-                assert!(w.views.iter().all(|&v| v < l.count()));
+                assert!(w.views.iter().all(|&v| v < l.count()), "N={n} {d}: {w:?}");
+                for v in w.views {
+                    let (i, j) = l.lattice(v);
+                    assert!(i.abs() + j.abs() <= n as i32);
+                }
             }
         }
     }

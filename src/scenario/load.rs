@@ -116,32 +116,39 @@ pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
 /// Checks that span fields: unique species names, trees naming existing species, and bounds
 /// on counts and light field sizes.
 fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), ScenarioError> {
+    // `nth`: which occurrence of `needle` in the text the field is (0 for the first).
+    let invalid_at = |needle: &str, nth: usize, field: String, message: String| {
+        let (line, col) = locate_nth(text, needle, nth).unwrap_or((0, 0));
+        ScenarioError::Invalid { path: path.to_owned(), line, col, field, message }
+    };
     let invalid = |needle: &str, field: String, message: String| {
         let (line, col) = locate_word(text, needle).unwrap_or((0, 0));
         ScenarioError::Invalid { path: path.to_owned(), line, col, field, message }
     };
     if scenario.species.len() > super::MAX_SPECIES {
-        return Err(invalid("species", "species".into(), format!("at most {} species, got {}", super::MAX_SPECIES, scenario.species.len())));
+        return Err(invalid("species:", "species".into(), format!("at most {} species, got {}", super::MAX_SPECIES, scenario.species.len())));
     }
     if scenario.trees.len() > super::MAX_TREES {
-        return Err(invalid("trees", "trees".into(), format!("at most {} trees, got {}", super::MAX_TREES, scenario.trees.len())));
+        return Err(invalid("trees:", "trees".into(), format!("at most {} trees, got {}", super::MAX_TREES, scenario.trees.len())));
     }
     for (k, s) in scenario.species.iter().enumerate() {
         if s.name.is_empty() || scenario.species[..k].iter().any(|o| o.name == s.name) {
-            return Err(invalid(&format!("\"{}\"", s.name), format!("species[{k}].name"), format!("species names must be unique and not empty, got {:?}", s.name)));
+            let earlier = scenario.species[..k].iter().filter(|o| o.name == s.name).count();
+            return Err(invalid_at(&format!("\"{}\"", s.name), earlier, format!("species[{k}].name"), format!("species names must be unique and not empty, got {:?}", s.name)));
         }
     }
     for (k, t) in scenario.trees.iter().enumerate() {
         if !scenario.species.iter().any(|s| s.name == t.species) {
             let known: Vec<&str> = scenario.species.iter().map(|s| s.name.as_str()).collect();
-            return Err(invalid(&format!("\"{}\"", t.species), format!("trees[{k}].species"), format!("no species named {:?}; declared: {known:?}", t.species)));
+            let earlier = scenario.trees[..k].iter().filter(|o| o.species == t.species).count();
+            return Err(invalid_at(&format!("\"{}\"", t.species), earlier, format!("trees[{k}].species"), format!("no species named {:?}; declared: {known:?}", t.species)));
         }
     }
     let lf = &scenario.lightfield;
     let views = u64::from(2 * lf.views_n * (lf.views_n + 1) + 1);
     let texels = views * u64::from(lf.view_resolution).pow(2);
     if texels > super::MAX_LIGHTFIELD_TEXELS {
-        return Err(invalid("lightfield", "lightfield".into(), format!(
+        return Err(invalid("lightfield:", "lightfield".into(), format!(
             "{views} views of {r}×{r} texels are {texels} texels per species, more than the {} allowed: lower views_n or view_resolution",
             super::MAX_LIGHTFIELD_TEXELS, r = lf.view_resolution
         )));
@@ -149,9 +156,15 @@ fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), 
     Ok(())
 }
 
-/// 1-based line and column of the first occurrence of `word` in `text`.
+/// 1-based line and column of the first occurrence of `word` in `text` outside `//` comments.
 fn locate_word(text: &str, word: &str) -> Option<(usize, usize)> {
-    let offset = text.find(word)?;
+    locate_nth(text, word, 0)
+}
+
+/// 1-based line and column of occurrence `nth` (0-based) of `word` outside `//` comments.
+fn locate_nth(text: &str, word: &str, nth: usize) -> Option<(usize, usize)> {
+    let in_comment = |at: usize| text[..at].rsplit('\n').next().is_some_and(|line| line.contains("//"));
+    let offset = text.match_indices(word).map(|(i, _)| i).filter(|&i| !in_comment(i)).nth(nth)?;
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
     let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;

@@ -1,0 +1,272 @@
+//! Light field impostors on the GPU (lavapipe here): the WGSL view weights against the CPU's,
+//! every mode against the geometry render of the same tree at held-out directions, rotation,
+//! and the numerically hard views. Thresholds are the values measured at 128×128 on lavapipe
+//! with about 20% of margin, stated next to each.
+
+use glam::DVec3;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use sylva::camera::CameraPose;
+use sylva::gpu::GpuContext;
+use sylva::lightfield::{cook, BakeSettings, LightFieldBake, ViewLayout};
+use sylva::render::FrameInput;
+use sylva::report::bench::{bench_scene, view_from, Bench, Capture, SUN, TREE_HEIGHT_M};
+use sylva::report::metrics::{compare, Metrics};
+use sylva::scenario::{Crown, ProceduralTree, RenderDesc, TreeMode, UpAxis};
+use sylva::scene::{Scene, Species};
+use wgpu::util::DeviceExt;
+
+const SIZE: u32 = 128;
+
+fn gpu() -> &'static GpuContext {
+    static CTX: OnceLock<GpuContext> = OnceLock::new();
+    CTX.get_or_init(|| sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)"))
+}
+
+fn cache() -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("lightfields")
+}
+
+fn bunny() -> Species {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/bunny_public_domain.obj");
+    let mut model = sylva::forest::obj::load_obj(&path, UpAxis::Y, glam::Vec3::new(0.55, 0.5, 0.45)).unwrap();
+    sylva::forest::occlusion::compute_occlusion(&mut model);
+    Species { name: "bunny".into(), model }
+}
+
+fn oak() -> Species {
+    let params = ProceduralTree {
+        crown: Crown::Broadleaf,
+        branch_levels: 3,
+        branches: 6,
+        leaf_size: 0.05,
+        leaves_per_branch: 10,
+        leaf_color: (0.10, 0.22, 0.05),
+        bark_color: (0.20, 0.14, 0.09),
+        seed: 11,
+    };
+    let mut model = sylva::forest::procedural::generate(&params);
+    sylva::forest::occlusion::compute_occlusion(&mut model);
+    Species { name: "oak".into(), model }
+}
+
+const BAKE: BakeSettings = BakeSettings { layout: ViewLayout::PAPER, resolution: 128, depth_bits: 16 };
+
+struct Fixture {
+    scene: Scene,
+    bake: LightFieldBake,
+}
+
+fn fixture(species: Species) -> Fixture {
+    let ctx = gpu();
+    let (bake, _) = cook(&ctx.device, &ctx.queue, &species.name, &species.model, BAKE, Some(&cache()));
+    Fixture { scene: bench_scene(&species, BAKE, RenderDesc::default()), bake }
+}
+
+/// Renders the fixture's tree in `mode` from `input`.
+fn render(f: &Fixture, mode: TreeMode, input: &FrameInput) -> Capture {
+    let ctx = gpu();
+    let mut bench = Bench::new(ctx, SIZE);
+    let lightfields = if mode == TreeMode::Geometry { vec![] } else { vec![f.bake.clone()] };
+    let mut renderer = bench.renderer(&f.scene, &lightfields);
+    renderer.set_tree_mode(&ctx.device, mode);
+    bench.capture(&mut renderer, &f.scene, input, 1)
+}
+
+fn radius_m(f: &Fixture) -> f64 {
+    f64::from(f.scene.species[0].model.bounds().radius) * TREE_HEIGHT_M
+}
+
+fn save_on_failure(name: &str, c: &Capture) -> String {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("impostors");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(format!("{name}-actual.png"));
+    c.image.save(&file).unwrap();
+    file.display().to_string()
+}
+
+/// Mean metrics of `mode` against geometry over the report's quick held-out directions (a
+/// lattice triangle centroid, a random direction, a low one).
+fn measure(f: &Fixture, mode: TreeMode) -> Metrics {
+    let all: Vec<Metrics> = sylva::report::directions(true)
+        .iter()
+        .map(|(_, d)| {
+            let input = view_from(&f.scene, *d);
+            compare(&render(f, TreeMode::Geometry, &input), &render(f, mode, &input), radius_m(f))
+        })
+        .collect();
+    sylva::report::metrics::mean(&all)
+}
+
+fn check(name: &str, m: Metrics, max_rmse: f64, min_iou: f64, max_depth: f64) {
+    assert!(m.rmse <= max_rmse && m.iou >= min_iou && m.depth_err <= max_depth, "{name}: {m:?} (limits RMSE ≤ {max_rmse}, IoU ≥ {min_iou}, depth ≤ {max_depth})");
+}
+
+#[test]
+fn bunny_impostors_match_the_mesh_at_held_out_directions() {
+    let f = fixture(bunny());
+    // Measured (lavapipe, 128 px), RMSE / IoU / depth error: billboard 72.7 / 0.842 / 0.233,
+    // iterative 50.6 / 0.924 / 0.018, raycast 33.0 / 0.969 / 0.008, hybrid 32.3 / 0.970 / 0.015.
+    check("billboard", measure(&f, TreeMode::Billboard), 87.0, 0.78, 0.35);
+    check("iterative", measure(&f, TreeMode::Iterative), 60.0, 0.89, 0.04);
+    check("raycast", measure(&f, TreeMode::Raycast), 40.0, 0.95, 0.02);
+    check("hybrid", measure(&f, TreeMode::Hybrid), 40.0, 0.95, 0.025);
+}
+
+#[test]
+fn procedural_tree_impostors_match_the_mesh_at_held_out_directions() {
+    let f = fixture(oak());
+    // Measured (lavapipe, 128 px), RMSE / IoU / depth error: billboard 58.2 / 0.676 / 0.275,
+    // iterative 50.3 / 0.761 / 0.123, raycast 48.3 / 0.789 / 0.093, hybrid 49.1 / 0.788 / 0.135.
+    check("billboard", measure(&f, TreeMode::Billboard), 70.0, 0.60, 0.4);
+    check("iterative", measure(&f, TreeMode::Iterative), 60.0, 0.70, 0.2);
+    check("raycast", measure(&f, TreeMode::Raycast), 58.0, 0.73, 0.15);
+    check("hybrid", measure(&f, TreeMode::Hybrid), 59.0, 0.73, 0.2);
+}
+
+#[test]
+fn each_tree_turns_about_its_own_vertical_axis() {
+    let mut f = fixture(bunny());
+    let input = view_from(&f.scene, DVec3::new(1.0, -0.3, 0.4));
+    let straight = render(&f, TreeMode::Geometry, &input);
+    f.scene.trees[0].yaw_deg = 90.0;
+    let turned = render(&f, TreeMode::Geometry, &input);
+    let turned_impostor = render(&f, TreeMode::Hybrid, &input);
+    assert!(compare(&straight, &turned, radius_m(&f)).iou < 0.8, "turning the mesh changes its silhouette");
+    let m = compare(&turned, &turned_impostor, radius_m(&f));
+    assert!(m.iou > 0.9, "the impostor turns with the mesh: {m:?}");
+}
+
+/// A view of the fixture from `direction` at `distance` bounding radii.
+fn view_at(f: &Fixture, direction: DVec3, distance: f64, fov_deg: f64) -> FrameInput {
+    let b = f.scene.species[0].model.bounds();
+    let centre = b.center.as_dvec3() * TREE_HEIGHT_M;
+    let eye = centre + direction.normalize() * radius_m(f) * distance;
+    FrameInput { camera: CameraPose::looking_at(eye, centre), fov_y_deg: fov_deg, sim_time_s: 0.0, sun: SUN }
+}
+
+fn covered(c: &Capture) -> usize {
+    c.image.pixels().filter(|p| p[3] > 0).count()
+}
+
+fn black_speckles(c: &Capture) -> usize {
+    c.image.pixels().filter(|p| p[3] > 0 && p[0] == 0 && p[1] == 0 && p[2] == 0).count()
+}
+
+/// The numerically hard views. No mode may produce a NaN (which lands as a black pixel) or
+/// an infinite error; each reconstruction must keep the silhouette IoU against the mesh above
+/// a floor set from the values measured on lavapipe (in the comments) with margin. Ray
+/// casting holds everywhere; the iterative methods are known to lose thin and near parts
+/// seen from close by (Todt's ghosting), which the floors state rather than hide.
+#[test]
+fn hard_views_stay_finite_and_close_to_the_mesh() {
+    let f = fixture(bunny());
+    // (name, view, IoU floors for ray casting, hybrid and iterative), each under the value
+    // measured on lavapipe at 128 px (in the comment).
+    let cases: [(&str, FrameInput, [f64; 3]); 6] = [
+        // measured: raycast 0.948, hybrid 0.951, iterative 0.817
+        ("zenith", view_at(&f, DVec3::Z, 2.5, 50.0), [0.90, 0.90, 0.75]),
+        // measured: raycast 0.969, hybrid 0.967, iterative 0.936
+        ("horizon", view_at(&f, DVec3::new(0.3, 1.0, 0.0), 2.5, 50.0), [0.92, 0.92, 0.88]),
+        // measured: raycast 0.851, hybrid 0.846, iterative 0.595
+        ("eye below the tree's horizon", view_at(&f, DVec3::new(1.0, 0.2, -0.6), 2.5, 50.0), [0.80, 0.80, 0.54]),
+        // measured: raycast 0.844, hybrid 0.831, iterative 0.423
+        ("grazing the bounding sphere", view_at(&f, DVec3::new(-0.4, 1.0, 0.2), 1.02, 120.0), [0.80, 0.78, 0.38]),
+        // measured: raycast 0.970, hybrid 0.969, iterative 0.475
+        ("eye inside the bounding sphere", view_at(&f, DVec3::new(1.0, 0.5, 0.3), 0.8, 120.0), [0.92, 0.92, 0.42]),
+        // checked by coverage instead: the tree is 2-3 pixels tall
+        ("a few pixels tall", view_at(&f, DVec3::new(1.0, 1.0, 0.5), 120.0, 50.0), [0.0, 0.0, 0.0]),
+    ];
+    for (name, input, floors) in cases {
+        let geometry = render(&f, TreeMode::Geometry, &input);
+        for mode in [TreeMode::Billboard, TreeMode::Iterative, TreeMode::Raycast, TreeMode::Hybrid] {
+            let c = render(&f, mode, &input);
+            let label = format!("{name} {}", mode.name());
+            assert_eq!(black_speckles(&c), 0, "{label}: black (NaN) pixels, see {}", save_on_failure(&label, &c));
+            let m = compare(&geometry, &c, radius_m(&f));
+            assert!(m.rmse.is_finite() && m.depth_err.is_finite(), "{label}: {m:?}");
+            let floor = match mode {
+                TreeMode::Raycast => floors[0],
+                TreeMode::Hybrid => floors[1],
+                TreeMode::Iterative => floors[2],
+                _ => 0.0,
+            };
+            assert!(m.iou >= floor, "{label}: {m:?} below IoU {floor}, see {}", save_on_failure(&label, &c));
+            if name == "a few pixels tall" {
+                // A tree 2-3 pixels tall keeps its coverage within a factor of three.
+                let (g, i) = (covered(&geometry).max(1) as f64, covered(&c) as f64);
+                assert!(i >= g / 3.0 && i <= g * 3.0 + 2.0, "{label}: {i} pixels against {g}, see {}", save_on_failure(&label, &c));
+            }
+        }
+    }
+}
+
+#[test]
+fn wgsl_view_weights_agree_with_the_cpu() {
+    let ctx = gpu();
+    let layout = ViewLayout::PAPER;
+    let mut dirs: Vec<DVec3> = vec![DVec3::Z, DVec3::X, DVec3::new(0.0, -1.0, 0.0), DVec3::new(0.5, 0.5, -0.7), DVec3::new(0.0, 0.0, -1.0)];
+    dirs.extend((0..layout.count()).map(|v| layout.direction(v)));
+    dirs.extend(layout.triangle_midpoints());
+    for k in 0..500 {
+        let (a, b) = (k as f64 * 2.399_963, (k as f64 * 0.618_034).fract());
+        dirs.push(DVec3::new(a.cos() * (1.0 - b * b).sqrt(), a.sin() * (1.0 - b * b).sqrt(), b * 2.0 - 1.0));
+    }
+    let shader = format!(
+        "{}\n@group(0) @binding(0) var<storage, read> dirs: array<vec4<f32>>;\n@group(0) @binding(1) var<storage, read_write> out: array<vec4<f32>>;\n@compute @workgroup_size(64) fn main(@builtin(global_invocation_id) id: vec3<u32>) {{\n  if (id.x >= arrayLength(&dirs)) {{ return; }}\n  let w = view_weights({}u, dirs[id.x].xyz);\n  out[2u * id.x] = vec4<f32>(vec3<f32>(w.views), 0.0);\n  out[2u * id.x + 1u] = vec4<f32>(w.weights, 0.0);\n}}\n",
+        sylva::render::views_include(),
+        layout.n
+    );
+    let device = &ctx.device;
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("views test"), source: wgpu::ShaderSource::Wgsl(shader.into()) });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("views test"),
+        layout: None,
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let input: Vec<[f32; 4]> = dirs.iter().map(|d| [d.x as f32, d.y as f32, d.z as f32, 0.0]).collect();
+    let dirs_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytemuck::cast_slice(&input), usage: wgpu::BufferUsages::STORAGE });
+    let bytes = (input.len() * 32) as u64;
+    let out = device.create_buffer(&wgpu::BufferDescriptor { label: None, size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+    let back = device.create_buffer(&wgpu::BufferDescriptor { label: None, size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+    let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: dirs_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: out.as_entire_binding() },
+        ],
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &group, &[]);
+        pass.dispatch_workgroups((input.len() as u32).div_ceil(64), 1, 1);
+    }
+    encoder.copy_buffer_to_buffer(&out, 0, &back, 0, bytes);
+    ctx.queue.submit([encoder.finish()]);
+    let raw = sylva::gpu::read_rows(device, &back, bytes as u32, bytes as u32, 1);
+    let gpu: &[[f32; 4]] = bytemuck::cast_slice(&raw);
+    let point = |views: [u32; 3], weights: [f64; 3]| -> glam::DVec2 {
+        views.iter().zip(weights).map(|(&v, w)| {
+            let (i, j) = layout.lattice(v);
+            glam::DVec2::new(f64::from(i), f64::from(j)) * w
+        }).sum()
+    };
+    for (k, d) in dirs.iter().enumerate() {
+        let cpu = layout.weights(*d);
+        let (gv, gw) = (gpu[2 * k], gpu[2 * k + 1]);
+        let views = [gv[0] as u32, gv[1] as u32, gv[2] as u32];
+        let weights = [f64::from(gw[0]), f64::from(gw[1]), f64::from(gw[2])];
+        assert!(views.iter().all(|&v| v < layout.count()), "{d}: GPU views {views:?}");
+        assert!(weights.iter().all(|&w| w >= -1e-6) && (weights.iter().sum::<f64>() - 1.0).abs() < 1e-5, "{d}: GPU weights {weights:?}");
+        // The same interpolated lattice point (indices may differ on a triangle edge, where the
+        // weight of the differing view is zero).
+        let (p_cpu, p_gpu) = (point(cpu.views, cpu.weights), point(views, weights));
+        assert!((p_cpu - p_gpu).length() < 1e-3, "{d}: CPU {cpu:?} GPU {views:?} {weights:?}");
+    }
+}
