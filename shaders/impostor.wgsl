@@ -3,7 +3,8 @@
 //
 // Local frame: the tree's bounding sphere is the unit sphere; view i sees it orthographically
 // along -back_i; its texel (s, t) holds colour + coverage and (depth, occlusion), with
-// depth_i(p) = (1 - p.back_i) / 2 (Fang et al. eq. 3: the depth map of each sample view).
+// depth_i(p) = (1 - p.back_i) / 2; Fang et al. eq. 2-3 project a point into view i (its
+// matrix M_i) and read colour and depth there, as `sample_view` does.
 // MODE picks the algorithm: 1 billboard, 2 iterative, 3 ray casting, 4 iterative-raycasting.
 
 override MODE: u32 = 4u;
@@ -125,7 +126,8 @@ fn sample_view(view: u32, t: f32) -> ViewSample {
         // Nothing there: the ray is in front of everything this view saw.
         s.behind = -1.0;
     }
-    // The surface along the view axis through p sits at z_s = 1 - 2D (inverse of eq. 3).
+    // The surface along the view axis through p sits at z_s = 1 - 2D: the depth read back as a
+    // distance, as eq. 4 does with `color.w * 2`.
     s.surface_t = t + ((1.0 - 2.0 * s.data.x) - z) * dot(f.back.xyz, g_ray);
     return s;
 }
@@ -146,7 +148,7 @@ struct Hit {
     occlusion: f32,
 };
 
-// Blend of the three views at one point of the ray (the iterative methods' colour).
+// Blend of the three views at one point of the ray (the iterative methods' colour, eq. 6).
 // Occlusion is accumulated premultiplied by coverage, like colour.
 fn blend_at(w: ViewWeights, t: f32) -> Hit {
     var h: Hit;
@@ -187,7 +189,7 @@ fn reconstruct_billboard(w: ViewWeights) -> Hit {
     return h;
 }
 
-// Iterative reconstruction (Todt et al.; Fang et al. eq. 4-5): project the estimate into the
+// Iterative reconstruction (Todt et al.; Fang et al. sec. 3.1, eq. 2-5): project the estimate into the
 // three views, read their depths, move the estimate to the weighted mean of their surface
 // points along the ray; stop when it moves less than the tolerance or after the most
 // iterations. Unlike the paper, a view that sees nothing at the estimate (depth = background)
@@ -224,12 +226,12 @@ fn reconstruct_iterative(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) ->
     return blend_at(w, iterate(w, t_start, t_in, t_out).x);
 }
 
-// Ray casting (Todt et al.; Fang et al. eq. 6): march from t_from to t_to in equal steps; a
+// Ray casting (Todt et al.; Fang et al. sec. 3.2, eq. 7-8): march from t_from to t_to in equal steps; a
 // view hits where the point crosses its stored surface: from in front to at most `slack`
 // behind it (or, marching backwards from at most `slack` behind, to in front). Entering the
 // region behind a surface from the side (deeper than `slack` at once) is no hit: that view
 // cannot see the point. The hit is refined by interpolating between the last two steps.
-// Views that never hit are dropped and the others' weights renormalised (eq. 7).
+// Views that never hit are dropped and the others' weights renormalised (sec. 3.2).
 fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: bool) -> Hit {
     var hit_t = vec3<f32>(0.0);
     var hit = vec3<bool>(false, false, false);
@@ -306,8 +308,9 @@ fn reconstruct_raycast(w: ViewWeights, t_in: f32, t_out: f32) -> Hit {
     return march(w, t_in, t_out, species.counts.z, true);
 }
 
-// Iterative-raycasting (Fang et al., sec. 3.3): iterate; if the three views' surface points
-// agree within the threshold, the iterative answer stands; otherwise ray-cast from the last
+// Iterative-raycasting (Fang et al., sec. 3.3, eq. 9): iterate; if the three views' surface
+// points agree within the threshold (the largest of the three gaps, eq. 9), the iterative answer
+// stands; otherwise ray-cast from the last
 // estimate E_j, first in the direction E_{j-1} -> E_j, then, if that finds nothing, the other
 // way, with ray casting's step length.
 fn reconstruct_hybrid(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> Hit {
