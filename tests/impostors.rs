@@ -35,17 +35,7 @@ fn bunny() -> Species {
 }
 
 fn oak() -> Species {
-    let params = ProceduralTree {
-        crown: Crown::Broadleaf,
-        branch_levels: 3,
-        branches: 6,
-        leaf_size: 0.05,
-        leaves_per_branch: 10,
-        leaf_color: (0.10, 0.22, 0.05),
-        bark_color: (0.20, 0.14, 0.09),
-        seed: 11,
-    };
-    let mut model = sylva::forest::procedural::generate(&params);
+    let mut model = sylva::forest::procedural::generate(&ProceduralTree { leaf_color: (0.10, 0.22, 0.05), ..ProceduralTree::new(Crown::Broadleaf, 11) });
     sylva::forest::occlusion::compute_occlusion(&mut model);
     Species { name: "oak".into(), model }
 }

@@ -89,6 +89,27 @@ mod tests {
     }
 
     #[test]
+    fn materials_and_textures_come_from_the_mtl() {
+        let dir = std::env::temp_dir().join(format!("sylva-obj-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        image::RgbaImage::from_pixel(4, 2, image::Rgba([10, 200, 30, 255])).save(dir.join("leaf.png")).unwrap();
+        std::fs::write(dir.join("card.mtl"), "newmtl leaf\nKd 0.5 0.8 0.2\nmap_Kd leaf.png\nnewmtl bark\nKd 0.3 0.2 0.1\n").unwrap();
+        std::fs::write(
+            dir.join("card.obj"),
+            "mtllib card.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 0 2\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n\
+             usemtl leaf\nf 1/1 2/2 3/3\nusemtl bark\nf 1/1 2/2 4/4\n",
+        )
+        .unwrap();
+        let m = load_obj(&dir.join("card.obj"), UpAxis::Z, Vec3::ONE).unwrap();
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(m.texture.dimensions(), (4, 2));
+        assert_eq!(m.triangle_count(), 2);
+        let textured: Vec<_> = m.vertices.iter().filter(|v| v.textured > 0.5).collect();
+        assert!(!textured.is_empty() && textured.iter().all(|v| v.albedo == [0.5, 0.8, 0.2]));
+        assert!(m.vertices.iter().any(|v| v.textured < 0.5 && v.albedo == [0.3, 0.2, 0.1]));
+    }
+
+    #[test]
     fn a_missing_or_empty_file_is_an_error() {
         assert!(load_obj(Path::new("no/such.obj"), UpAxis::Y, Vec3::ONE).is_err());
         let empty = std::env::temp_dir().join(format!("sylva-empty-{}.obj", std::process::id()));

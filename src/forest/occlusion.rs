@@ -91,17 +91,7 @@ mod tests {
 
     #[test]
     fn crowns_are_darker_inside_than_outside() {
-        let params = ProceduralTree {
-            crown: Crown::Broadleaf,
-            branch_levels: 3,
-            branches: 6,
-            leaf_size: 0.05,
-            leaves_per_branch: 10,
-            leaf_color: (0.1, 0.2, 0.05),
-            bark_color: (0.2, 0.15, 0.1),
-            seed: 2,
-        };
-        let mut m = generate(&params);
+        let mut m = generate(&ProceduralTree::new(Crown::Broadleaf, 2));
         compute_occlusion(&mut m);
         assert!(m.vertices.iter().all(|v| (0.0..=1.0).contains(&v.occlusion)));
         // The trunk's foot sits under the whole crown; the highest leaves see open sky.

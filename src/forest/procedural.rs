@@ -193,16 +193,7 @@ mod tests {
     use super::*;
 
     fn params(crown: Crown, seed: u64) -> ProceduralTree {
-        ProceduralTree {
-            crown,
-            branch_levels: 3,
-            branches: 6,
-            leaf_size: 0.05,
-            leaves_per_branch: 10,
-            leaf_color: (0.1, 0.2, 0.05),
-            bark_color: (0.2, 0.15, 0.1),
-            seed,
-        }
+        ProceduralTree::new(crown, seed)
     }
 
     #[test]

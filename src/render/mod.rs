@@ -71,6 +71,34 @@ impl fmt::Display for RenderPlan {
     }
 }
 
+/// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`).
+fn begin_scene_pass<'e>(
+    encoder: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    color: &wgpu::TextureView,
+    depth: &wgpu::TextureView,
+    depth_load: wgpu::LoadOp<f32>,
+    timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
+) -> wgpu::RenderPass<'e> {
+    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: color,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations { load: depth_load, store: wgpu::StoreOp::Store }),
+            stencil_ops: None,
+        }),
+        timestamp_writes,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
 /// What a frame drew.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FrameStats {
@@ -206,8 +234,7 @@ impl Renderer {
         targets: &RenderTargets<'_>,
         mut timer: Option<&mut GpuTimer>,
     ) -> FrameStats {
-        let uniforms = FrameUniforms::new(input, &self.settings, targets.size);
-        queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
+        self.write_frame_uniforms(queue, input, targets.size);
         let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, targets.size);
         let sky_writes = timer.as_deref_mut().map(|t| t.pass("sky"));
         self.sky.record(encoder, targets.color, &self.frame_bind_group, sky_writes);
@@ -229,9 +256,13 @@ impl Renderer {
         targets: &RenderTargets<'_>,
         timer: Option<&mut GpuTimer>,
     ) -> u64 {
-        let uniforms = FrameUniforms::new(input, &self.settings, targets.size);
-        queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
+        self.write_frame_uniforms(queue, input, targets.size);
         self.record_forest(queue, encoder, scene, input, targets, timer)
+    }
+
+    fn write_frame_uniforms(&self, queue: &wgpu::Queue, input: &FrameInput, size: (u32, u32)) {
+        let uniforms = FrameUniforms::new(input, &self.settings, size);
+        queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
     }
 
     fn record_forest(

@@ -89,6 +89,22 @@ pub struct ProceduralTree {
     pub seed: u64,
 }
 
+impl ProceduralTree {
+    /// A tree of `crown` shape with every other parameter at its default.
+    pub fn new(crown: Crown, seed: u64) -> Self {
+        ProceduralTree {
+            crown,
+            branch_levels: default_levels(),
+            branches: default_branches(),
+            leaf_size: default_leaf_size(),
+            leaves_per_branch: default_leaves(),
+            leaf_color: default_leaf_color(),
+            bark_color: default_bark_color(),
+            seed,
+        }
+    }
+}
+
 fn default_levels() -> u32 {
     3
 }
