@@ -66,6 +66,17 @@ enum Command {
         #[command(subcommand)]
         kind: ReportKind,
     },
+    /// Export the trees the scenario's forest places, as CSV: x, y, z, species, height, yaw.
+    Scatter {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// The CSV file to write.
+        #[arg(long)]
+        csv: PathBuf,
+        /// Only trees in x0,y0,x1,y1 (metres) [default: the whole terrain].
+        #[arg(long, value_parser = parse_region, allow_hyphen_values = true)]
+        region: Option<(f64, f64, f64, f64)>,
+    },
     /// Load and validate a scenario and print what it contains.
     Check {
         /// The scenario file (RON).
@@ -118,6 +129,17 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let side = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("{v:?} is not a pixel count: {e}"));
     scenario::check_image_size(side(w)?, side(h)?)
 }
+
+fn parse_region(s: &str) -> Result<(f64, f64, f64, f64), String> {
+    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?} is not a number: {e}"))).collect::<Result<_, _>>()?;
+    match v[..] {
+        [x0, y0, x1, y1] if v.iter().all(|c| c.is_finite()) && x0 < x1 && y0 < y1 => Ok((x0, y0, x1, y1)),
+        _ => Err(format!("expected x0,y0,x1,y1 with x0 < x1 and y0 < y1, got {s:?}")),
+    }
+}
+
+/// Most trees `sylva scatter` writes in one export.
+const MAX_EXPORT_TREES: f64 = 50_000_000.0;
 
 fn parse_degrees(s: &str, limit: f64) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|e| format!("{s:?} is not a number: {e}"))?;
@@ -175,7 +197,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Report { kind: ReportKind::ErrorVsTime { scenario, out, size, repeats, quick, cache, adapter } } => {
             let (_, scene) = load_scene(&scenario)?;
             if scene.species.is_empty() {
-                anyhow::bail!("{}: the scenario declares no species to measure", scenario.display());
+                return Err(anyhow::Error::new(InputError(format!("{}: the scenario declares no species to measure", scenario.display()))));
             }
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
@@ -190,6 +212,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             write("error_vs_time.svg", sylva::report::plot::svg(&report))?;
             println!("{}", report.markdown());
             println!("wrote report.json, report.md and error_vs_time.svg to {}", out_dir.display());
+        }
+        Command::Scatter { scenario, csv, region } => {
+            let (_, scene) = load_scene(&scenario)?;
+            let hm = &scene.terrain.heightmap;
+            let (lo, hi) = match region {
+                Some((x0, y0, x1, y1)) => (glam::DVec2::new(x0, y0), glam::DVec2::new(x1, y1)),
+                None => (hm.origin, hm.origin + hm.size()),
+            };
+            let expected = sylva::forest::scatter::expected_count(&scene.forest, lo, hi);
+            if expected > MAX_EXPORT_TREES {
+                return Err(anyhow::Error::new(InputError(format!(
+                    "the region holds up to {expected:.0} trees, more than the {MAX_EXPORT_TREES} one export may write: narrow it with --region"
+                ))));
+            }
+            let trees = sylva::forest::scatter::trees_in_region(&scene.forest, hm, lo, hi);
+            let mut out = String::from("x,y,z,species,height,yaw\n");
+            for t in &trees {
+                use std::fmt::Write;
+                let _ = writeln!(out, "{:.3},{:.3},{:.3},{},{:.3},{:.2}", t.base.x, t.base.y, t.base.z, scene.species[t.species].name, t.height, t.yaw_deg);
+            }
+            std::fs::write(&csv, out).with_context(|| csv.display().to_string())?;
+            println!("wrote {} trees in [{:.0}, {:.0}]..[{:.0}, {:.0}] to {}", trees.len(), lo.x, lo.y, hi.x, hi.y, csv.display());
         }
         Command::Check { scenario } => {
             let (scenario, scene) = load_scene(&scenario)?;
@@ -215,10 +259,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A wrong request that clap cannot see (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct InputError(String);
+
 /// Exit code for an error: input errors 2, no adapter 3, else 1.
 fn exit_code(err: &anyhow::Error) -> u8 {
     for cause in err.chain() {
-        if cause.is::<ScenarioError>() || cause.is::<SceneError>() {
+        if cause.is::<ScenarioError>() || cause.is::<SceneError>() || cause.is::<InputError>() {
             return 2;
         }
         if cause.is::<GpuError>() {

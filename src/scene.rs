@@ -2,6 +2,7 @@
 //! sun and camera paths). Data flows one way: scenario → scene → frame.
 
 use crate::camera::CameraPath;
+use crate::forest::scatter::{DensityMask, ScatterLayer};
 use crate::forest::{self, ModelError, TreeModel};
 use crate::lightfield::{BakeSettings, ViewLayout};
 use crate::render::FrameInput;
@@ -16,6 +17,14 @@ pub enum SceneError {
     /// The terrain's heightmap could not be loaded.
     #[error("field `terrain.heightmap`")]
     Heightmap(#[from] HeightmapError),
+    /// A forest layer's density mask could not be loaded.
+    #[error("field `forest[{index}].mask`: {message}")]
+    Mask {
+        /// Index of the layer.
+        index: usize,
+        /// What went wrong.
+        message: String,
+    },
     /// A species' mesh could not be loaded.
     #[error("field `species[{index}].model`")]
     Model {
@@ -70,8 +79,10 @@ pub struct Scene {
     pub render: RenderDesc,
     /// Tree species.
     pub species: Vec<Species>,
-    /// Trees.
+    /// Trees placed one by one.
     pub trees: Vec<Tree>,
+    /// Species scattered over the terrain (see `forest::scatter`).
+    pub forest: Vec<ScatterLayer>,
     /// How light fields are baked.
     pub bake: BakeSettings,
 }
@@ -103,8 +114,28 @@ impl Scene {
                 }
             })
             .collect();
+        let forest = scenario
+            .forest
+            .iter()
+            .enumerate()
+            .map(|(index, l)| {
+                let mask = l.mask.as_deref().map(DensityMask::load).transpose().map_err(|message| SceneError::Mask { index, message })?;
+                let species = scenario.species.iter().position(|s| s.name == l.species).expect("validated");
+                Ok(ScatterLayer {
+                    species,
+                    density_per_m2: l.density_per_ha / 10_000.0,
+                    slope_deg: l.slope_deg,
+                    altitude_m: l.altitude_m,
+                    mask,
+                    height_m: scenario.species[species].height_m,
+                    height_variation: l.height_variation,
+                    seed: l.seed,
+                })
+            })
+            .collect::<Result<Vec<_>, SceneError>>()?;
         let lf = &scenario.lightfield;
         Ok(Scene {
+            forest,
             species,
             trees,
             bake: BakeSettings { layout: ViewLayout { n: lf.views_n }, resolution: lf.view_resolution, depth_bits: lf.depth_bits },

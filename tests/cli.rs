@@ -247,3 +247,48 @@ fn error_vs_time_report_has_its_schema_and_hybrid_between_iterative_and_raycast(
     let svg = std::fs::read_to_string(out.join("error_vs_time.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("polyline"), "the plot has a Pareto front");
 }
+
+fn scatter_csv(region: &str, name: &str) -> String {
+    let csv = tmp(name);
+    let o = sylva(&["scatter", root().join("scenarios/demo.ron").to_str().unwrap(), "--csv", csv.to_str().unwrap(), "--region", region]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::read_to_string(csv).unwrap()
+}
+
+#[test]
+fn scatter_exports_the_same_trees_every_time_within_the_limits() {
+    let small = scatter_csv("10000,12000,11000,13000", "scatter-small.csv");
+    assert_eq!(small, scatter_csv("10000,12000,11000,13000", "scatter-again.csv"), "deterministic");
+    let large = scatter_csv("9500,11500,11500,13500", "scatter-large.csv");
+    let mut lines = small.lines();
+    assert_eq!(lines.next(), Some("x,y,z,species,height,yaw"));
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    assert!(rows.len() > 500, "{} trees in a square kilometre", rows.len());
+    // The smaller region's trees are exactly the larger export's trees inside it.
+    let inside: Vec<&str> = large
+        .lines()
+        .skip(1)
+        .filter(|l| {
+            let v: Vec<f64> = l.split(',').take(2).map(|c| c.parse().unwrap()).collect();
+            (10000.0..=11000.0).contains(&v[0]) && (12000.0..=13000.0).contains(&v[1])
+        })
+        .collect();
+    let mut a: Vec<&str> = small.lines().skip(1).collect();
+    let mut b = inside.clone();
+    a.sort();
+    b.sort();
+    assert_eq!(a, b);
+    let scene = sylva::Scene::build(&sylva::scenario::load_file(&root().join("scenarios/demo.ron")).unwrap()).unwrap();
+    let hm = &scene.terrain.heightmap;
+    for r in &rows {
+        let (x, y, z): (f64, f64, f64) = (r[0].parse().unwrap(), r[1].parse().unwrap(), r[2].parse().unwrap());
+        let slope = hm.slope_deg_at(glam::DVec2::new(x, y));
+        match r[3].as_str() {
+            "oak" => assert!(z <= 700.0 + 1e-3 && slope <= 30.0 + 0.01, "{r:?}"),
+            "spruce" => assert!(z >= 560.0 - 1e-3 && slope <= 40.0 + 0.01, "{r:?}"),
+            other => panic!("unknown species {other}"),
+        }
+    }
+    let o = sylva(&["scatter", "scenarios/demo.ron", "--csv", "/dev/null", "--region", "5,5,1,1"]);
+    assert_eq!(o.status.code(), Some(2), "an empty region is a usage error");
+}

@@ -91,6 +91,7 @@ fn scene_of(terrain: Terrain, height_range_m: (f64, f64), sun: SunPath, render: 
         render,
         species: Vec::new(),
         trees: Vec::new(),
+        forest: Vec::new(),
         bake: BakeSettings { layout: ViewLayout::PAPER, resolution: 64, depth_bits: 16 },
     }
 }

@@ -4,6 +4,7 @@ pub mod model;
 pub mod obj;
 pub mod occlusion;
 pub mod procedural;
+pub mod scatter;
 
 pub use model::{Bounds, TreeModel, TreeVertex};
 pub use obj::ModelError;

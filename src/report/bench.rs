@@ -47,6 +47,7 @@ pub fn bench_scene(species: &Species, bake: BakeSettings, render: RenderDesc) ->
         render,
         species: vec![species.clone()],
         trees: vec![Tree { species: 0, base: DVec3::ZERO, height: TREE_HEIGHT_M, yaw_deg: 0.0 }],
+        forest: Vec::new(),
         bake,
     }
 }

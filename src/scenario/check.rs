@@ -246,3 +246,17 @@ pub fn depth_bits<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
     }
     Ok(v)
 }
+
+bounded_f64!(density_per_ha, 0.0, 10_000.0, false, "density");
+bounded_f64!(height_variation, 0.0, 0.9, false, "height variation");
+
+/// A slope range (min, max) within [0, 90] degrees, min ≤ max.
+pub fn slope_range<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Error> {
+    let (lo, hi) = <(f64, f64)>::deserialize(d)?;
+    let lo = in_range(lo, 0.0, 90.0, false, "minimum slope").map_err(D::Error::custom)?;
+    let hi = in_range(hi, 0.0, 90.0, false, "maximum slope").map_err(D::Error::custom)?;
+    if lo > hi {
+        return Err(D::Error::custom(format!("minimum slope {lo} is above maximum slope {hi}")));
+    }
+    Ok((lo, hi))
+}

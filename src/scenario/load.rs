@@ -110,6 +110,17 @@ pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
             *mesh = resolved;
         }
     }
+    for (k, layer) in scenario.forest.iter_mut().enumerate() {
+        if let Some(mask) = &mut layer.mask {
+            let resolved = base.join(&*mask);
+            let (line, col) = locate_string(&text, &mask.to_string_lossy()).unwrap_or((0, 0));
+            let field = format!("forest[{k}].mask");
+            if !resolved.is_file() {
+                return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
+            }
+            *mask = resolved;
+        }
+    }
     Ok(scenario)
 }
 
@@ -142,6 +153,12 @@ fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), 
             let known: Vec<&str> = scenario.species.iter().map(|s| s.name.as_str()).collect();
             let earlier = scenario.trees[..k].iter().filter(|o| o.species == t.species).count();
             return Err(invalid_at(&format!("\"{}\"", t.species), earlier, format!("trees[{k}].species"), format!("no species named {:?}; declared: {known:?}", t.species)));
+        }
+    }
+    for (k, layer) in scenario.forest.iter().enumerate() {
+        if !scenario.species.iter().any(|s| s.name == layer.species) {
+            let earlier = scenario.forest[..k].iter().filter(|o| o.species == layer.species).count();
+            return Err(invalid_at(&format!("\"{}\"", layer.species), earlier, format!("forest[{k}].species"), format!("no species named {:?}", layer.species)));
         }
     }
     let lf = &scenario.lightfield;

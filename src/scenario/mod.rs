@@ -10,7 +10,7 @@ mod trees;
 
 pub use check::{check_image_size, parse_utc};
 pub use load::{load_file, load_str, ScenarioError};
-pub use trees::{Crown, ImpostorParams, LightFieldDesc, ModelDesc, ProceduralTree, SpeciesDesc, TreeDesc, TreeMode, UpAxis};
+pub use trees::{Crown, ForestLayer, ImpostorParams, LightFieldDesc, ModelDesc, ProceduralTree, SpeciesDesc, TreeDesc, TreeMode, UpAxis};
 
 use serde::Deserialize;
 use std::path::PathBuf;
@@ -39,6 +39,9 @@ pub struct Scenario {
     /// Trees placed one by one. Default: none.
     #[serde(default)]
     pub trees: Vec<TreeDesc>,
+    /// Species scattered over the terrain by density, slope and altitude. Default: none.
+    #[serde(default)]
+    pub forest: Vec<ForestLayer>,
     /// How species are baked into light fields.
     #[serde(default)]
     pub lightfield: LightFieldDesc,
@@ -314,9 +317,11 @@ impl Scenario {
             })
             .collect();
         let lf = &self.lightfield;
+        let forest: Vec<String> = self.forest.iter().map(|l| format!("{} {}/ha", l.species, l.density_per_ha)).collect();
         format!(
-            "\n  species   {}\n  trees     {} placed, drawn as {}; light fields of {} views (N = {}) at {}², {}-bit depth",
+            "\n  species   {}\n  forest    {}\n  trees     {} placed, drawn as {}; light fields of {} views (N = {}) at {}², {}-bit depth",
             species.join(", "),
+            if forest.is_empty() { "none".to_owned() } else { forest.join(", ") },
             self.trees.len(),
             self.render.trees.name(),
             2 * lf.views_n * (lf.views_n + 1) + 1,

@@ -124,6 +124,44 @@ fn default_bark_color() -> (f64, f64, f64) {
     (0.20, 0.14, 0.09)
 }
 
+/// One species scattered over the terrain.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForestLayer {
+    /// Name of the species.
+    pub species: String,
+    /// Trees per hectare on allowed ground, from 0 to 10,000 (one tree per square metre).
+    #[serde(deserialize_with = "check::density_per_ha")]
+    pub density_per_ha: f64,
+    /// Allowed terrain slope (min, max) in degrees, within [0, 90]. Default: (0, 90).
+    #[serde(default = "default_slope_range", deserialize_with = "check::slope_range")]
+    pub slope_deg: (f64, f64),
+    /// Allowed altitude (min, max) in metres. Default: any.
+    #[serde(default = "default_altitude_range", deserialize_with = "check::height_range_m")]
+    pub altitude_m: (f64, f64),
+    /// Optional greyscale PNG (8 or 16 bit) over the terrain's rectangle, row 0 north, that
+    /// scales the density from 0 (black) to 1 (white). Path relative to the scenario.
+    #[serde(default)]
+    pub mask: Option<PathBuf>,
+    /// Heights vary uniformly by ± this fraction of the species height, in [0, 0.9].
+    /// Default: 0.2.
+    #[serde(default = "default_height_variation", deserialize_with = "check::height_variation")]
+    pub height_variation: f64,
+    /// Random seed of this layer's placement.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn default_slope_range() -> (f64, f64) {
+    (0.0, 90.0)
+}
+fn default_altitude_range() -> (f64, f64) {
+    (-20_000.0, 20_000.0)
+}
+fn default_height_variation() -> f64 {
+    0.2
+}
+
 /// One placed tree.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]

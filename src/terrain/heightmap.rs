@@ -160,13 +160,35 @@ impl Heightmap {
         (0..self.height).flat_map(|j| (0..self.width).map(move |i| (i, j))).map(|(i, j)| self.normal(i, j)).collect()
     }
 
-    /// Bilinearly interpolated height at a world position (clamped to the grid).
-    pub fn height_at(&self, world: DVec2) -> f64 {
+    /// Whether a world position lies on the heightmap's rectangle.
+    pub fn contains(&self, world: DVec2) -> bool {
+        let g = world - self.origin;
+        let size = self.size();
+        g.x >= 0.0 && g.y >= 0.0 && g.x <= size.x && g.y <= size.y
+    }
+
+    /// Slope in degrees at a world position: the samples' central-difference gradients
+    /// interpolated bilinearly (clamped to the grid).
+    pub fn slope_deg_at(&self, world: DVec2) -> f64 {
+        let (i, j, fx, fy) = self.cell(world);
+        let g = |di: usize, dj: usize| self.gradient(i + di, j + dj);
+        let south = g(0, 0) * (1.0 - fx) + g(1, 0) * fx;
+        let north = g(0, 1) * (1.0 - fx) + g(1, 1) * fx;
+        (south * (1.0 - fy) + north * fy).length().atan().to_degrees()
+    }
+
+    /// The cell holding a world position and the position's fractions within it.
+    fn cell(&self, world: DVec2) -> (usize, usize, f64, f64) {
         let g = (world - self.origin) / self.spacing;
         let gx = g.x.clamp(0.0, (self.width - 1) as f64);
         let gy = g.y.clamp(0.0, (self.height - 1) as f64);
         let (i, j) = ((gx.floor() as usize).min(self.width - 2), (gy.floor() as usize).min(self.height - 2));
-        let (fx, fy) = (gx - i as f64, gy - j as f64);
+        (i, j, gx - i as f64, gy - j as f64)
+    }
+
+    /// Bilinearly interpolated height at a world position (clamped to the grid).
+    pub fn height_at(&self, world: DVec2) -> f64 {
+        let (i, j, fx, fy) = self.cell(world);
         let h = |di: usize, dj: usize| f64::from(self.heights[(j + dj) * self.width + i + di]);
         let south = h(0, 0) * (1.0 - fx) + h(1, 0) * fx;
         let north = h(0, 1) * (1.0 - fx) + h(1, 1) * fx;
