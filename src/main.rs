@@ -172,7 +172,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
             let mode = trees.unwrap_or(scene.render.trees);
             // Geometry needs no light fields: none are baked.
-            let cooked = if mode == TreeMode::Geometry || scene.trees.is_empty() {
+            let draws_trees = !scene.trees.is_empty() || (!scene.forest.is_empty() && scene.render.forest_distance_m > 0.0);
+            let cooked = if mode == TreeMode::Geometry || !draws_trees {
                 Vec::new()
             } else {
                 cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))

@@ -216,3 +216,28 @@ fn terrain_faces_the_sun_brighter_than_away_from_it() {
     let (east, west) = (column_luma(SIZE.0 / 2 + 30), column_luma(SIZE.0 / 2 - 30));
     assert!(east > west + 10.0, "east face {east:.1} should be brighter than west face {west:.1}");
 }
+
+#[test]
+fn a_small_scattered_forest_matches_its_reference() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/small_forest.ron");
+    let scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
+    let ctx = gpu();
+    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
+    let lightfields: Vec<_> = scene
+        .species
+        .iter()
+        .map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, scene.bake, Some(&cache)).0)
+        .collect();
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields, COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, SIZE);
+    let mut drawn = 0;
+    // The 3×3 tiles of this terrain stream in within the first frame's budget.
+    for _ in 0..2 {
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        drawn = renderer.render(&ctx.queue, &mut encoder, &scene, &scene.frame_input(0), &target.targets(), None).trees_drawn;
+        target.copy_to_readback(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+    }
+    assert!(drawn > 300, "{drawn} trees drawn");
+    assert_matches_reference("small_forest_256x144", &target.read_image(&ctx.device), 0.5);
+}

@@ -5,6 +5,7 @@ pub mod obj;
 pub mod occlusion;
 pub mod procedural;
 pub mod scatter;
+pub mod stream;
 
 pub use model::{Bounds, TreeModel, TreeVertex};
 pub use obj::ModelError;

@@ -7,7 +7,7 @@ use crate::lightfield::bake::{model_bind_group_layout, vertex_layout, ModelBuffe
 use crate::lightfield::{textures, LightFieldBake, LightFieldTextures};
 use crate::render::FrameInput;
 use crate::scenario::{ImpostorParams, TreeMode};
-use crate::scene::Scene;
+use crate::scene::{Scene, Tree};
 use crate::terrain::Frustum;
 use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
@@ -44,6 +44,8 @@ fn instance_layout() -> wgpu::VertexBufferLayout<'static> {
 
 struct SpeciesGpu {
     model: ModelBuffers,
+    /// The model's bounding sphere (computed once: it walks every vertex).
+    bounds: crate::forest::Bounds,
     lightfield: Option<(LightFieldTextures, LightFieldBake)>,
     uniforms: wgpu::Buffer,
     uniform_group: wgpu::BindGroup,
@@ -104,6 +106,7 @@ impl ForestPass {
                 });
                 SpeciesGpu {
                     model: ModelBuffers::new(device, queue, &model_layout, &s.model),
+                    bounds: s.model.bounds(),
                     lightfield: lightfields.get(k).map(|b| (LightFieldTextures::new(device, queue, &lightfield_layout, b), b.clone())),
                     uniforms,
                     uniform_group,
@@ -186,13 +189,24 @@ impl ForestPass {
         })
     }
 
-    /// Uploads this frame's visible trees and the reconstruction parameters; returns the
-    /// number of trees to draw.
-    pub fn prepare(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, frustum: &Frustum, draw_distance: f64, params: &ImpostorParams, pixel_angle: f64) -> u64 {
+    /// Uploads this frame's visible trees (of `trees`) and the reconstruction parameters;
+    /// returns the number of trees to draw. Instance buffers grow as needed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn prepare<'t>(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        trees: impl Iterator<Item = &'t Tree>,
+        input: &FrameInput,
+        frustum: &Frustum,
+        draw_distance: f64,
+        params: &ImpostorParams,
+        pixel_angle: f64,
+    ) -> u64 {
         let eye = input.camera.position;
         let mut per_species: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
-        for t in &scene.trees {
-            let bounds = scene.species[t.species].model.bounds();
+        for t in trees {
+            let bounds = self.species[t.species].bounds;
             let radius = f64::from(bounds.radius) * t.height;
             let centre = t.base + glam::DVec3::Z * (f64::from(bounds.center.z) * t.height) - eye;
             let near = centre.length() - radius;
@@ -206,7 +220,16 @@ impl ForestPass {
         }
         let mut drawn = 0;
         for (s, list) in self.species.iter_mut().zip(&per_species) {
-            queue.write_buffer(&s.instances, 0, bytemuck::cast_slice(list));
+            let bytes: &[u8] = bytemuck::cast_slice(list);
+            if bytes.len() as u64 > s.instances.size() {
+                s.instances = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("tree instances"),
+                    size: (bytes.len() as u64).next_power_of_two(),
+                    usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+            }
+            queue.write_buffer(&s.instances, 0, bytes);
             s.drawn = list.len() as u32;
             drawn += u64::from(s.drawn);
             if let Some((_, bake)) = &s.lightfield {

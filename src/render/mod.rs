@@ -110,11 +110,15 @@ pub struct FrameStats {
 
 /// Draws scenes on a host's device.
 pub struct Renderer {
+    /// The host's device (a shared handle), for buffers that grow with the forest.
+    device: wgpu::Device,
     frame_buffer: wgpu::Buffer,
     frame_bind_group: wgpu::BindGroup,
     sky: sky::SkyPass,
     terrain: terrain::TerrainPass,
     forest: Option<forest::ForestPass>,
+    /// The scattered forest's tiles near the camera.
+    tiles: crate::forest::stream::TileCache,
     settings: RenderDesc,
     plan: RenderPlan,
 }
@@ -164,11 +168,11 @@ impl Renderer {
             &scene.terrain,
             scene.height_range_m,
         );
-        let forest = (!scene.trees.is_empty())
+        let forest = (!scene.trees.is_empty() || (!scene.forest.is_empty() && scene.render.forest_distance_m > 0.0))
             .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields));
         let plan = Self::plan_for(scene, lightfields.len());
         tracing::info!("{plan}");
-        Renderer { frame_buffer, frame_bind_group, sky, terrain, forest, settings: scene.render.clone(), plan }
+        Renderer { device: device.clone(), frame_buffer, frame_bind_group, sky, terrain, forest, tiles: Default::default(), settings: scene.render.clone(), plan }
     }
 
     /// Switches how trees are drawn (building that mode's pipeline the first time).
@@ -184,13 +188,16 @@ impl Renderer {
         let chunks = &scene.terrain.chunks;
         let mut passes = vec!["sky", "terrain"];
         let mut omitted = vec!["no shadow pass: tree shadows are not drawn yet".to_owned()];
-        if scene.trees.is_empty() {
-            omitted.push("no forest pass: the scenario places no trees".into());
+        let streams = !scene.forest.is_empty() && scene.render.forest_distance_m > 0.0;
+        if scene.trees.is_empty() && !streams {
+            omitted.push("no forest pass: the scenario draws no trees".into());
         } else {
             passes.push("forest");
             omitted.push(format!(
-                "forest: {} trees of {} species as {}, {lightfields} light fields",
+                "forest: {} placed trees and {} scattered layers within {} m, {} species as {}, {lightfields} light fields",
                 scene.trees.len(),
+                if streams { scene.forest.len() } else { 0 },
+                scene.render.forest_distance_m,
                 scene.species.len(),
                 scene.render.trees.name()
             ));
@@ -277,11 +284,16 @@ impl Renderer {
         let Some(forest) = &mut self.forest else {
             return 0;
         };
+        // At most this many new tiles a frame, so that no frame pays for a whole new view.
+        const TILES_PER_FRAME: usize = 64;
+        let eye = input.camera.position.truncate();
+        self.tiles.update(&scene.forest, &scene.terrain.heightmap, eye, self.settings.forest_distance_m, TILES_PER_FRAME);
         let aspect = f64::from(targets.size.0) / f64::from(targets.size.1);
         let far = self.settings.draw_distance_m;
         let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
         let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(targets.size.1);
-        let drawn = forest.prepare(queue, scene, input, &frustum, far, &self.settings.impostor, pixel_angle);
+        let trees = scene.trees.iter().chain(self.tiles.trees());
+        let drawn = forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle);
         let writes = timer.as_deref_mut().map(|t| t.pass("forest"));
         forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, writes);
         drawn

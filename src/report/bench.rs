@@ -56,7 +56,7 @@ pub fn bench_scene(species: &Species, bake: BakeSettings, render: RenderDesc) ->
 /// eye), framed so that its bounding sphere fills the image.
 pub fn view_from(scene: &Scene, direction: DVec3) -> FrameInput {
     let b = scene.species[0].model.bounds();
-    let centre = DVec3::from(b.center.as_dvec3()) * TREE_HEIGHT_M;
+    let centre = b.center.as_dvec3() * TREE_HEIGHT_M;
     let radius = f64::from(b.radius) * TREE_HEIGHT_M;
     let eye = centre + direction.normalize() * radius * DISTANCE_RADII;
     let fov = 2.0 * (1.0 / DISTANCE_RADII).asin() * 1.08;

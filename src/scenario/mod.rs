@@ -223,6 +223,10 @@ pub struct RenderDesc {
     /// Exposure multiplier before tone mapping, in (0, 100].
     #[serde(default = "one", deserialize_with = "check::exposure")]
     pub exposure: f64,
+    /// The scattered forest is drawn within this distance of the camera, metres, in
+    /// [0, 100000]; 0 draws none of it. Default: 1500.
+    #[serde(default = "default_forest_distance_m", deserialize_with = "check::forest_distance_m")]
+    pub forest_distance_m: f64,
     /// How trees are drawn: Geometry, Billboard, Iterative, Raycast or Hybrid. Default: Hybrid.
     #[serde(default)]
     pub trees: TreeMode,
@@ -246,6 +250,9 @@ fn default_lod_distance_m() -> f64 {
 fn default_fov_y_deg() -> f64 {
     55.0
 }
+fn default_forest_distance_m() -> f64 {
+    1_500.0
+}
 fn default_visibility_m() -> f64 {
     40_000.0
 }
@@ -260,6 +267,7 @@ impl Default for RenderDesc {
             fov_y_deg: default_fov_y_deg(),
             visibility_m: default_visibility_m(),
             exposure: 1.0,
+            forest_distance_m: default_forest_distance_m(),
             trees: TreeMode::default(),
             impostor: ImpostorParams::default(),
         }
