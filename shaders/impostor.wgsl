@@ -8,6 +8,9 @@
 // MODE picks the algorithm: 1 billboard, 2 iterative, 3 ray casting, 4 iterative-raycasting.
 
 override MODE: u32 = 4u;
+// Which side of the distance crossfade this pipeline draws: 0 every tree, 1 the near mode
+// fading out over species.lod.xy, 2 the far mode fading in (keep in sync with `Role`).
+override ROLE: u32 = 0u;
 
 // Keep in sync with `ViewFrame` in src/lightfield/textures.rs.
 struct ViewFrame {
@@ -29,6 +32,8 @@ struct Species {
     counts: vec4<u32>,
     // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: unused.
     params: vec4<f32>,
+    // x, y: distances (metres) where the crossfade to the far mode starts and ends.
+    lod: vec4<f32>,
 };
 @group(2) @binding(0) var<uniform> species: Species;
 
@@ -376,8 +381,26 @@ struct ImpostorOut {
     @builtin(frag_depth) depth: f32,
 };
 
+// Dithered crossfade between the near and the far mode: each pixel of a tree in the band is
+// drawn by exactly one of the two, the far one's share growing with distance.
+fn crossfade_discards(in: ProxyOut) -> bool {
+    if (ROLE == 0u) {
+        return false;
+    }
+    let fade = clamp((length(in.centre) - species.lod.x) / max(species.lod.y - species.lod.x, 1e-3), 0.0, 1.0);
+    // Interleaved gradient noise (Jimenez 2014): a stable threshold per pixel.
+    let noise = fract(52.9829189 * fract(dot(in.position.xy, vec2<f32>(0.06711056, 0.00583715))));
+    if (ROLE == 1u) {
+        return noise < fade;
+    }
+    return noise >= fade;
+}
+
 @fragment
 fn fs_main(in: ProxyOut) -> ImpostorOut {
+    if (crossfade_discards(in)) {
+        discard;
+    }
     // Eye and ray in the tree's local frame (bounding sphere = unit sphere).
     g_eye = unrotate_yaw(-in.centre, in.yaw) / in.radius;
     g_ray = normalize(unrotate_yaw(in.rel_pos, in.yaw));

@@ -260,3 +260,40 @@ fn wgsl_view_weights_agree_with_the_cpu() {
         assert!((p_cpu - p_gpu).length() < 1e-3, "{d}: CPU {cpu:?} GPU {views:?} {weights:?}");
     }
 }
+
+/// Renders the fixture with a given far distance for the near/far crossfade.
+fn render_with_far(f: &Fixture, far_distance_m: f64, input: &FrameInput) -> Capture {
+    let ctx = gpu();
+    let mut bench = Bench::new(ctx, SIZE);
+    let mut renderer = bench.renderer(&f.scene, std::slice::from_ref(&f.bake));
+    let impostor = sylva::scenario::ImpostorParams { far_distance_m, far_mode: TreeMode::Billboard, ..Default::default() };
+    renderer.set_settings(&ctx.device, RenderDesc { trees: TreeMode::Hybrid, impostor, ..RenderDesc::default() });
+    bench.capture(&mut renderer, &f.scene, input, 1)
+}
+
+#[test]
+fn distant_trees_crossfade_to_billboards_without_popping() {
+    let f = fixture(bunny());
+    let input = view_from(&f.scene, DVec3::new(0.6, -0.8, 0.5));
+    let distance = input.camera.position.distance(f.scene.species[0].model.bounds().center.as_dvec3() * TREE_HEIGHT_M);
+    let (hybrid, billboard) = (render(&f, TreeMode::Hybrid, &input), render(&f, TreeMode::Billboard, &input));
+    // Before the band the near mode draws alone, after it the far mode does.
+    assert!(render_with_far(&f, distance * 2.0, &input).image == hybrid.image);
+    assert!(render_with_far(&f, distance * 0.5, &input).image == billboard.image);
+    // Halfway through the band (it spans 0.8–1.0 of the far distance) each pixel comes from one
+    // of the two, about half from each: no tree appears or vanishes at once.
+    let mid = render_with_far(&f, distance / 0.9, &input);
+    let (mut from_near, mut from_far, mut other) = (0, 0, 0);
+    for ((m, h), b) in mid.image.pixels().zip(hybrid.image.pixels()).zip(billboard.image.pixels()) {
+        if m[3] == 0 {
+            continue;
+        }
+        match (m == h, m == b) {
+            (true, _) => from_near += 1,
+            (false, true) => from_far += 1,
+            _ => other += 1,
+        }
+    }
+    let total = (from_near + from_far + other) as f64;
+    assert!(from_near as f64 > 0.3 * total && from_far as f64 > 0.3 * total, "near {from_near}, far {from_far}, neither {other}");
+}

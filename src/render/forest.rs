@@ -11,7 +11,6 @@ use crate::scene::{Scene, Tree};
 use crate::terrain::Frustum;
 use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
-use wgpu::util::DeviceExt;
 
 /// Per-instance data; keep in sync with `InstanceIn` in impostor.wgsl and `TreeInstanceIn`
 /// in tree_mesh.wgsl.
@@ -30,6 +29,47 @@ struct SpeciesUniforms {
     sphere: [f32; 4],
     counts: [u32; 4],
     params: [f32; 4],
+    lod: [f32; 4],
+}
+
+/// Which side of the distance crossfade a pipeline draws: keep in sync with `ROLE` in
+/// impostor.wgsl.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Role {
+    /// Every tree, no crossfade.
+    All = 0,
+    /// Trees nearer than the far distance, fading out across the band.
+    Near = 1,
+    /// Trees beyond the start of the band, fading in.
+    Far = 2,
+}
+
+/// Instances of one species for one pipeline.
+struct InstanceList {
+    buffer: wgpu::Buffer,
+    count: u32,
+}
+
+impl InstanceList {
+    fn new(device: &wgpu::Device, capacity: usize) -> Self {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tree instances"),
+            size: (capacity.max(1) * std::mem::size_of::<TreeInstance>()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        InstanceList { buffer, count: 0 }
+    }
+
+    /// Uploads `list`, growing the buffer to the next power of two when it is too small.
+    fn upload(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, list: &[TreeInstance]) {
+        let bytes: &[u8] = bytemuck::cast_slice(list);
+        if bytes.len() as u64 > self.buffer.size() {
+            *self = InstanceList::new(device, list.len().next_power_of_two());
+        }
+        queue.write_buffer(&self.buffer, 0, bytes);
+        self.count = list.len() as u32;
+    }
 }
 
 const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 3] = wgpu::vertex_attr_array![5 => Float32x3, 6 => Float32, 7 => Float32x2];
@@ -49,8 +89,12 @@ struct SpeciesGpu {
     lightfield: Option<(LightFieldTextures, LightFieldBake)>,
     uniforms: wgpu::Buffer,
     uniform_group: wgpu::BindGroup,
-    instances: wgpu::Buffer,
-    drawn: u32,
+    /// All trees, or those before the far distance when the crossfade is on.
+    near: InstanceList,
+    /// Trees past the start of the crossfade band (drawn by the far mode).
+    far: InstanceList,
+    /// Whether this frame crossfades to the far mode.
+    crossfade: bool,
 }
 
 /// Forest pipelines and per-species resources.
@@ -60,9 +104,10 @@ pub struct ForestPass {
     lightfield_layout: wgpu::BindGroupLayout,
     species_layout: wgpu::BindGroupLayout,
     format: wgpu::TextureFormat,
-    pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
+    pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
     species: Vec<SpeciesGpu>,
     mode: TreeMode,
+    far_mode: TreeMode,
 }
 
 impl ForestPass {
@@ -110,12 +155,9 @@ impl ForestPass {
                     lightfield: lightfields.get(k).map(|b| (LightFieldTextures::new(device, queue, &lightfield_layout, b), b.clone())),
                     uniforms,
                     uniform_group,
-                    instances: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                        label: Some("tree instances"),
-                        contents: &vec![0u8; count * std::mem::size_of::<TreeInstance>()],
-                        usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-                    }),
-                    drawn: 0,
+                    near: InstanceList::new(device, count),
+                    far: InstanceList::new(device, 1),
+                    crossfade: false,
                 }
             })
             .collect();
@@ -128,26 +170,35 @@ impl ForestPass {
             pipelines: HashMap::new(),
             species,
             mode: scene.render.trees,
+            far_mode: scene.render.impostor.far_mode,
         };
-        pass.set_mode(device, scene.render.trees);
+        pass.set_mode(device, scene.render.trees, scene.render.impostor.far_mode);
         pass
     }
 
-    /// Switches how trees are drawn, building that mode's pipeline the first time. A species
-    /// without a light field is drawn as geometry whatever the mode.
-    pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode) {
+    /// Switches how trees are drawn, near and (impostor modes only) beyond the far distance,
+    /// building the pipelines needed the first time. A species without a light field is drawn
+    /// as geometry whatever the mode.
+    pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode, far_mode: TreeMode) {
         self.mode = mode;
-        let needs_geometry = mode == TreeMode::Geometry || self.species.iter().any(|s| s.lightfield.is_none());
-        for m in [mode, TreeMode::Geometry] {
-            if (m != TreeMode::Geometry || needs_geometry) && !self.pipelines.contains_key(&m) {
-                let pipeline = self.pipeline(device, m);
-                self.pipelines.insert(m, pipeline);
+        self.far_mode = far_mode;
+        let mut wanted = vec![(mode, Role::All)];
+        if mode != TreeMode::Geometry && far_mode != mode && far_mode != TreeMode::Geometry {
+            wanted.extend([(mode, Role::Near), (far_mode, Role::Far)]);
+        }
+        if mode == TreeMode::Geometry || self.species.iter().any(|s| s.lightfield.is_none()) {
+            wanted.push((TreeMode::Geometry, Role::All));
+        }
+        for key in wanted {
+            if !self.pipelines.contains_key(&key) {
+                let pipeline = self.pipeline(device, key.0, key.1);
+                self.pipelines.insert(key, pipeline);
             }
         }
     }
 
 
-    fn pipeline(&self, device: &wgpu::Device, mode: TreeMode) -> wgpu::RenderPipeline {
+    fn pipeline(&self, device: &wgpu::Device, mode: TreeMode, role: Role) -> wgpu::RenderPipeline {
         let geometry = mode == TreeMode::Geometry;
         let name = if geometry { "tree_mesh" } else { "impostor" };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -160,12 +211,15 @@ impl ForestPass {
             vec![Some(&self.frame_layout), Some(&self.lightfield_layout), Some(&self.species_layout)]
         };
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &layouts, immediate_size: 0 });
-        let mode_constant = [("MODE", f64::from(match mode {
-            TreeMode::Billboard => 1u32,
-            TreeMode::Iterative => 2,
-            TreeMode::Raycast => 3,
-            TreeMode::Hybrid | TreeMode::Geometry => 4,
-        }))];
+        let mode_constant = [
+            ("MODE", f64::from(match mode {
+                TreeMode::Billboard => 1u32,
+                TreeMode::Iterative => 2,
+                TreeMode::Raycast => 3,
+                TreeMode::Hybrid | TreeMode::Geometry => 4,
+            })),
+            ("ROLE", f64::from(role as u32)),
+        ];
         let options = wgpu::PipelineCompilationOptions { constants: if geometry { &[] } else { &mode_constant }, ..Default::default() };
         let vertex_buffers = if geometry { vec![Some(vertex_layout()), Some(instance_layout())] } else { vec![Some(instance_layout())] };
         let (vs, fs) = if geometry { ("vs_scene", "fs_scene") } else { ("vs_main", "fs_main") };
@@ -204,7 +258,12 @@ impl ForestPass {
         pixel_angle: f64,
     ) -> u64 {
         let eye = input.camera.position;
-        let mut per_species: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
+        // The crossfade band: the near mode fades out and the far mode in over its last fifth.
+        let (fade_start, fade_end) = (0.8 * params.far_distance_m, params.far_distance_m);
+        let lod_on = self.pipelines.contains_key(&(self.far_mode, Role::Far)) && self.far_mode != self.mode;
+        let mut near_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
+        let mut far_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
+        let mut drawn = 0;
         for t in trees {
             let bounds = self.species[t.species].bounds;
             let radius = f64::from(bounds.radius) * t.height;
@@ -216,28 +275,28 @@ impl ForestPass {
             }
             let yaw = t.yaw_deg.to_radians();
             let base = (t.base - eye).as_vec3();
-            per_species[t.species].push(TreeInstance { base: base.to_array(), height: t.height as f32, yaw: [yaw.cos() as f32, yaw.sin() as f32] });
-        }
-        let mut drawn = 0;
-        for (s, list) in self.species.iter_mut().zip(&per_species) {
-            let bytes: &[u8] = bytemuck::cast_slice(list);
-            if bytes.len() as u64 > s.instances.size() {
-                s.instances = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("tree instances"),
-                    size: (bytes.len() as u64).next_power_of_two(),
-                    usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
+            let instance = TreeInstance { base: base.to_array(), height: t.height as f32, yaw: [yaw.cos() as f32, yaw.sin() as f32] };
+            let distance = centre.length();
+            let crossfades = lod_on && self.species[t.species].lightfield.is_some();
+            drawn += 1;
+            if !crossfades || distance < fade_end {
+                near_lists[t.species].push(instance);
             }
-            queue.write_buffer(&s.instances, 0, bytes);
-            s.drawn = list.len() as u32;
-            drawn += u64::from(s.drawn);
+            if crossfades && distance > fade_start {
+                far_lists[t.species].push(instance);
+            }
+        }
+        for ((s, near), far) in self.species.iter_mut().zip(&near_lists).zip(&far_lists) {
+            s.near.upload(device, queue, near);
+            s.far.upload(device, queue, far);
+            s.crossfade = lod_on && s.lightfield.is_some();
             if let Some((_, bake)) = &s.lightfield {
                 let b = bake.bounds;
                 let u = SpeciesUniforms {
                     sphere: [b.center.x, b.center.y, b.center.z, b.radius],
                     counts: [bake.settings.layout.n, params.max_iterations, params.ray_steps, bake.settings.resolution],
                     params: [params.tolerance as f32, params.hybrid_threshold as f32, pixel_angle as f32, 0.0],
+                    lod: [fade_start as f32, fade_end as f32, 0.0, 0.0],
                 };
                 queue.write_buffer(&s.uniforms, 0, bytemuck::bytes_of(&u));
             }
@@ -256,23 +315,30 @@ impl ForestPass {
     ) {
         let mut pass = super::begin_scene_pass(encoder, "forest", color, depth, wgpu::LoadOp::Load, timestamp_writes);
         pass.set_bind_group(0, frame_bind_group, &[]);
-        for s in self.species.iter().filter(|s| s.drawn > 0) {
+        for s in &self.species {
             match (&s.lightfield, self.mode) {
                 (Some((textures, _)), mode) if mode != TreeMode::Geometry => {
-                    pass.set_pipeline(&self.pipelines[&mode]);
                     pass.set_bind_group(1, &textures.bind_group, &[]);
                     pass.set_bind_group(2, &s.uniform_group, &[]);
-                    pass.set_vertex_buffer(0, s.instances.slice(..));
-                    pass.draw(0..36, 0..s.drawn);
+                    let near_role = if s.crossfade { Role::Near } else { Role::All };
+                    let far = s.crossfade.then_some((&s.far, (self.far_mode, Role::Far)));
+                    for (list, key) in std::iter::once((&s.near, (mode, near_role))).chain(far) {
+                        if list.count > 0 {
+                            pass.set_pipeline(&self.pipelines[&key]);
+                            pass.set_vertex_buffer(0, list.buffer.slice(..));
+                            pass.draw(0..36, 0..list.count);
+                        }
+                    }
                 }
-                _ => {
-                    pass.set_pipeline(&self.pipelines[&TreeMode::Geometry]);
+                _ if s.near.count > 0 => {
+                    pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
                     pass.set_bind_group(1, &s.model.bind_group, &[]);
                     pass.set_vertex_buffer(0, s.model.vertices.slice(..));
-                    pass.set_vertex_buffer(1, s.instances.slice(..));
+                    pass.set_vertex_buffer(1, s.near.buffer.slice(..));
                     pass.set_index_buffer(s.model.indices.slice(..), wgpu::IndexFormat::Uint32);
-                    pass.draw_indexed(0..s.model.index_count, 0, 0..s.drawn);
+                    pass.draw_indexed(0..s.model.index_count, 0, 0..s.near.count);
                 }
+                _ => {}
             }
         }
     }

@@ -179,7 +179,7 @@ impl Renderer {
     pub fn set_tree_mode(&mut self, device: &wgpu::Device, mode: TreeMode) {
         self.settings.trees = mode;
         if let Some(f) = &mut self.forest {
-            f.set_mode(device, mode);
+            f.set_mode(device, mode, self.settings.impostor.far_mode);
         }
     }
 

@@ -261,3 +261,4 @@ pub fn slope_range<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Err
     Ok((lo, hi))
 }
 bounded_f64!(forest_distance_m, 0.0, 100_000.0, false, "forest distance");
+bounded_f64!(far_distance_m, 1.0, 100_000.0, false, "far distance");

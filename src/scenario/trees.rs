@@ -266,6 +266,22 @@ pub struct ImpostorParams {
     /// The hybrid ray-casts only where the three views disagree by more than this. Default: 0.05.
     #[serde(default = "default_threshold", deserialize_with = "check::tolerance")]
     pub hybrid_threshold: f64,
+    /// Trees farther than this (metres) are drawn in `far_mode`; over the last fifth of the
+    /// distance the two modes crossfade by dithering, so no tree pops. In [1, 100000].
+    /// Default: 300.
+    #[serde(default = "default_far_distance_m", deserialize_with = "check::far_distance_m")]
+    pub far_distance_m: f64,
+    /// The cheaper impostor mode for distant trees. Geometry, or the main mode itself, turns
+    /// the switch off; it never applies when the main mode is Geometry. Default: Billboard.
+    #[serde(default = "default_far_mode")]
+    pub far_mode: TreeMode,
+}
+
+fn default_far_distance_m() -> f64 {
+    300.0
+}
+fn default_far_mode() -> TreeMode {
+    TreeMode::Billboard
 }
 
 fn default_iterations() -> u32 {
@@ -283,6 +299,13 @@ fn default_threshold() -> f64 {
 
 impl Default for ImpostorParams {
     fn default() -> Self {
-        ImpostorParams { max_iterations: 5, tolerance: 0.002, ray_steps: 32, hybrid_threshold: 0.05 }
+        ImpostorParams {
+            max_iterations: 5,
+            tolerance: 0.002,
+            ray_steps: 32,
+            hybrid_threshold: 0.05,
+            far_distance_m: default_far_distance_m(),
+            far_mode: default_far_mode(),
+        }
     }
 }
