@@ -71,6 +71,16 @@ pub struct Summary {
     pub max_ms: f64,
     /// Frames over budget.
     pub over_budget_frames: usize,
+    /// Peak resident memory of the process so far, MiB (Linux: VmHWM); `null` elsewhere.
+    pub peak_memory_mib: Option<f64>,
+}
+
+/// The process's peak resident set size in MiB, from /proc/self/status (Linux only).
+pub fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 /// Nearest-rank percentile `p` (0–100] of sorted values; 0 for none.
@@ -96,6 +106,7 @@ impl Summary {
             p99_ms: percentile(&wall, 99.0),
             max_ms: wall.last().copied().unwrap_or(0.0),
             over_budget_frames: frames.iter().filter(|f| f.over_budget).count(),
+            peak_memory_mib: peak_memory_mib(),
         }
     }
 }
@@ -127,7 +138,7 @@ impl BudgetReport {
         let s = &self.summary;
         let mean_gpu = self.frames.iter().map(|f| f.gpu_ms).sum::<f64>() / self.frames.len().max(1) as f64;
         format!(
-            "budget {b:.2} ms ({fps:.0} fps) on {a} ({be}), {w}×{h}: {n} frames, frame time p50 {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms, mean GPU {gpu:.2} ms; {o} of {n} frames over budget",
+            "budget {b:.2} ms ({fps:.0} fps) on {a} ({be}), {w}×{h}: {n} frames, frame time p50 {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms, mean GPU {gpu:.2} ms; {o} of {n} frames over budget; peak memory {mem}",
             b = self.budget_ms,
             fps = 1000.0 / self.budget_ms,
             a = self.adapter.name,
@@ -141,6 +152,7 @@ impl BudgetReport {
             max = s.max_ms,
             gpu = mean_gpu,
             o = s.over_budget_frames,
+            mem = s.peak_memory_mib.map_or_else(|| "unknown".to_owned(), |m| format!("{m:.0} MiB")),
         )
     }
 }
@@ -183,6 +195,9 @@ mod tests {
         assert_eq!(s.max_ms, 30.0);
         assert_eq!(s.p50_ms, 15.0);
         assert!((s.mean_ms - 18.75).abs() < 1e-12);
+        if cfg!(target_os = "linux") {
+            assert!(s.peak_memory_mib.is_some_and(|m| m > 1.0));
+        }
     }
 
     #[test]
