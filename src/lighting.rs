@@ -109,6 +109,58 @@ pub fn tonemap(radiance: Vec3, exposure: f32) -> Vec3 {
     Vec3::ONE - (-radiance * exposure).exp()
 }
 
+/// Parameters of the trees' Bruneton–Neyret lighting (Fang et al. eq. 10–12).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TreeLightParams {
+    /// Extinction through the crown per unit of tree height (the paper's τ = 10).
+    pub tau: f64,
+    /// Hot spot strength a1 (eq. 11).
+    pub hot_spot_a1: f64,
+    /// Hot spot sharpness a2 (eq. 11), per radian.
+    pub hot_spot_a2: f64,
+}
+
+/// The hot spot f(v, l) = 1 − a1·(1 − exp(−a2·acos(v·l))) (eq. 11): 1 with the sun straight
+/// behind the eye (v = l), dimmer away from it. The dot product is clamped first: rounding
+/// can push it a hair above 1, where acos has no value.
+pub fn hot_spot(v_dot_l: f64, a1: f64, a2: f64) -> f64 {
+    1.0 - a1 * (1.0 - (-a2 * v_dot_l.clamp(-1.0, 1.0).acos()).exp())
+}
+
+/// Transmittance of sunlight through `path` (in tree heights) of crown: exp(−τ·path).
+pub fn crown_transmittance(tau: f64, path: f64) -> f64 {
+    (-tau.max(0.0) * path.max(0.0)).exp()
+}
+
+/// Sky occlusion by the neighbours: a point `depth_m` below the canopy top in a forest whose
+/// trees stand `spacing_m` apart sees the sky through a hole of that radius: 1/(1 + d²/r²)
+/// (eq. 12). A negative spacing means no neighbours (a tree standing alone).
+pub fn neighbour_occlusion(depth_m: f64, spacing_m: f64) -> f64 {
+    if spacing_m < 0.0 {
+        return 1.0;
+    }
+    1.0 / (1.0 + depth_m.max(0.0).powi(2) / spacing_m.powi(2).max(1e-12))
+}
+
+/// Sky occlusion by the slope: (1 + n·z)/2 of the sky over ground of normal n (eq. 12).
+pub fn slope_occlusion(normal_z: f64) -> f64 {
+    0.5 * (1.0 + normal_z.clamp(-1.0, 1.0))
+}
+
+/// Radiance of a tree point of albedo `albedo` (eq. 10 and 12, V(P_l) = 1): the sun through
+/// `path` tree heights of crown with the hot spot, plus the sky through the self-occlusion δ,
+/// the neighbours and the slope. The phase function is taken isotropic and normalised so that
+/// an unshadowed point reflects the sun like a Lambertian surface facing it.
+/// The forest shaders do not use it yet: they shade trees with `tree_radiance` in
+/// frame.inc.wgsl (albedo × δ × sky and sun on a horizontal surface); this is the model, with
+/// its known answers, that they are to mirror.
+#[allow(clippy::too_many_arguments)]
+pub fn tree_radiance(light: &Lighting, p: &TreeLightParams, albedo: Vec3, self_occlusion: f64, path: f64, v_dot_l: f64, ground_normal_z: f64, depth_m: f64, spacing_m: f64) -> Vec3 {
+    let sun = light.sun_irradiance * (crown_transmittance(p.tau, path) * hot_spot(v_dot_l, p.hot_spot_a1, p.hot_spot_a2)) as f32;
+    let sky_factor = self_occlusion * neighbour_occlusion(depth_m, spacing_m) * slope_occlusion(ground_normal_z);
+    albedo * (sun + light.sky_irradiance * sky_factor as f32) / std::f32::consts::PI
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,5 +228,53 @@ mod tests {
         let rock = terrain_albedo(0.2, 0.3);
         assert!((rock - Vec3::new(0.20, 0.19, 0.17)).abs().max_element() < 1e-6);
         assert!(terrain_albedo(f32::NAN.max(0.0), 1.0).is_finite());
+    }
+
+    const PAPER: TreeLightParams = TreeLightParams { tau: 10.0, hot_spot_a1: 0.5, hot_spot_a2: 4.0 };
+
+    #[test]
+    fn no_extinction_without_crown_or_with_tau_zero() {
+        assert_eq!(crown_transmittance(0.0, 0.7), 1.0);
+        assert_eq!(crown_transmittance(10.0, 0.0), 1.0);
+        assert!((crown_transmittance(10.0, 0.1) - (-1.0f64).exp()).abs() < 1e-12);
+        for tau in [0.0, 1e-9, 10.0, 100.0] {
+            let t = crown_transmittance(tau, 2.0);
+            assert!(t.is_finite() && (0.0..=1.0).contains(&t));
+        }
+    }
+
+    #[test]
+    fn the_hot_spot_peaks_with_the_sun_behind_the_eye() {
+        assert_eq!(hot_spot(1.0, 0.5, 4.0), 1.0);
+        assert!(hot_spot(1.0 + 1e-12, 0.5, 4.0).is_finite(), "acos argument a hair above 1");
+        let mut previous = 1.0;
+        for k in 1..=20 {
+            let f = hot_spot((k as f64 * 0.15).cos(), 0.5, 4.0);
+            assert!(f < previous && f >= 0.5 - 1e-12, "decreasing towards 1 - a1");
+            previous = f;
+        }
+    }
+
+    #[test]
+    fn neighbours_and_slopes_occlude_the_sky_within_bounds() {
+        assert_eq!(neighbour_occlusion(5.0, -1.0), 1.0);
+        assert_eq!(neighbour_occlusion(0.0, 3.0), 1.0);
+        assert!((neighbour_occlusion(3.0, 3.0) - 0.5).abs() < 1e-12);
+        assert!(neighbour_occlusion(10.0, 0.0) >= 0.0 && neighbour_occlusion(10.0, 0.0) < 1e-9, "r → 0: dense");
+        assert!(neighbour_occlusion(10.0, 1e9) > 0.999_999, "r → ∞: sparse");
+        assert_eq!(slope_occlusion(1.0), 1.0);
+        assert!((slope_occlusion(0.0) - 0.5).abs() < 1e-12, "a vertical slope sees half the sky");
+    }
+
+    #[test]
+    fn a_lone_unshadowed_leaf_under_a_known_sun_has_the_known_radiance() {
+        let l = at(45.0);
+        let albedo = Vec3::new(0.1, 0.2, 0.05);
+        let got = tree_radiance(&l, &PAPER, albedo, 1.0, 0.0, 1.0, 1.0, 0.0, -1.0);
+        let want = albedo * (l.sun_irradiance + l.sky_irradiance) / std::f32::consts::PI;
+        assert!((got - want).abs().max_element() < 1e-7);
+        // Inside the crown, away from the hot spot, in a dense forest on a slope: darker.
+        let inside = tree_radiance(&l, &PAPER, albedo, 0.5, 0.2, 0.0, 0.8, 8.0, 3.0);
+        assert!(inside.max_element() < 0.3 * got.max_element() && inside.is_finite());
     }
 }
