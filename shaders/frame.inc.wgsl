@@ -19,6 +19,8 @@ struct Frame {
     // 3.912 / visibility (Koschmieder).
     haze_per_m: f32,
     sim_time_s: f32,
+    // Tree lighting: x τ (extinction per tree height), y hot spot a1, z hot spot a2.
+    tree_light: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -34,11 +36,22 @@ fn apply_haze(radiance: vec3<f32>, distance: f32) -> vec3<f32> {
     return radiance * t + frame.sky_horizon.rgb * (1.0 - t);
 }
 
-// Shading shared by tree meshes and impostors, so that the impostors are compared with the
-// mesh under the same light: foliage albedo seen by the sky through the crown's own
-// self-occlusion δ, plus the sun on a horizontal surface. (Bruneton-Neyret's sun term with
-// extinction through the crown arrives with the forest lighting.)
-fn tree_radiance(albedo: vec3<f32>, occlusion: f32) -> vec3<f32> {
-    let sun = frame.sun_irradiance.rgb * max(frame.sun_dir.z, 0.0);
-    return albedo * occlusion * (frame.sky_irradiance.rgb + sun) / 3.14159265;
+// Bruneton–Neyret lighting of a tree point (Fang et al. eq. 10–12, V(P_l) = 1 until sun
+// shadows arrive), shared by tree meshes and impostors so that both are lit alike. The twin
+// of lighting::tree_radiance (keep in sync): the sun through `path` tree heights of crown
+// with the hot spot f(v, l), plus the sky through the self-occlusion δ, the neighbours
+// (1 / (1 + d²/r²), r < 0: none) and the slope ((1 + n.z) / 2).
+fn forest_radiance(albedo: vec3<f32>, occlusion: f32, path: f32, v_dot_l: f32, ground_nz: f32, depth_m: f32, spacing_m: f32) -> vec3<f32> {
+    let transmittance = exp(-max(frame.tree_light.x, 0.0) * max(path, 0.0));
+    // clamp: a dot product of unit vectors can exceed 1 by rounding, where acos is NaN.
+    let hot_spot = 1.0 - frame.tree_light.y * (1.0 - exp(-frame.tree_light.z * acos(clamp(v_dot_l, -1.0, 1.0))));
+    var neighbours = 1.0;
+    if (spacing_m >= 0.0) {
+        let d = max(depth_m, 0.0);
+        neighbours = 1.0 / (1.0 + d * d / max(spacing_m * spacing_m, 1e-12));
+    }
+    let slope = 0.5 * (1.0 + clamp(ground_nz, -1.0, 1.0));
+    let sun = frame.sun_irradiance.rgb * (transmittance * hot_spot);
+    let sky = frame.sky_irradiance.rgb * (occlusion * neighbours * slope);
+    return albedo * (sun + sky) / 3.14159265;
 }

@@ -12,36 +12,13 @@ override MODE: u32 = 4u;
 // fading out over species.lod.xy, 2 the far mode fading in (keep in sync with `Role`).
 override ROLE: u32 = 0u;
 
-// Keep in sync with `ViewFrame` in src/lightfield/textures.rs.
-struct ViewFrame {
-    right: vec4<f32>,
-    up: vec4<f32>,
-    back: vec4<f32>,
-};
-
-@group(1) @binding(0) var lf_colour: texture_2d_array<f32>;
-@group(1) @binding(1) var lf_data: texture_2d_array<f32>;
-@group(1) @binding(2) var lf_sampler: sampler;
-@group(1) @binding(3) var<storage, read> lf_views: array<ViewFrame>;
-
-// Keep in sync with `SpeciesUniforms` in src/render/forest.rs.
-struct Species {
-    // xyz: bounding sphere centre in model units (tree height 1); w: its radius.
-    sphere: vec4<f32>,
-    // x: lattice N, y: most iterations, z: ray steps across the sphere, w: view resolution.
-    counts: vec4<u32>,
-    // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: unused.
-    params: vec4<f32>,
-    // x, y: distances (metres) where the crossfade to the far mode starts and ends.
-    lod: vec4<f32>,
-};
-@group(2) @binding(0) var<uniform> species: Species;
-
 // Keep in sync with `TreeInstance` in src/render/forest.rs.
 struct InstanceIn {
     @location(5) base: vec3<f32>,
     @location(6) height: f32,
     @location(7) yaw: vec2<f32>,
+    // x: spacing to the neighbours, metres (< 0: none); y: n.z of the ground under the tree.
+    @location(8) stand: vec2<f32>,
 };
 
 struct ProxyOut {
@@ -51,15 +28,9 @@ struct ProxyOut {
     @location(2) @interpolate(flat) radius: f32,
     @location(3) @interpolate(flat) yaw: vec2<f32>,
     @location(4) @interpolate(flat) lod: f32,
+    // x: camera-relative height of the tree's top; y, z: the instance's stand.
+    @location(5) @interpolate(flat) tree: vec3<f32>,
 };
-
-// Clockwise rotation by the tree's yaw (model north turns to the yaw heading), and back.
-fn rotate_yaw(p: vec3<f32>, cs: vec2<f32>) -> vec3<f32> {
-    return vec3<f32>(cs.x * p.x + cs.y * p.y, -cs.y * p.x + cs.x * p.y, p.z);
-}
-fn unrotate_yaw(p: vec3<f32>, cs: vec2<f32>) -> vec3<f32> {
-    return vec3<f32>(cs.x * p.x - cs.y * p.y, cs.y * p.x + cs.x * p.y, p.z);
-}
 
 // Corner `k` (0..36) of the cube [-1, 1]^3, triangles counter-clockwise seen from outside.
 fn cube_corner(k: u32) -> vec3<f32> {
@@ -92,10 +63,8 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     out.centre = centre;
     out.radius = radius;
     out.yaw = inst.yaw;
-    // Mip level: baked texels per screen pixel at the tree's distance (no shimmer when small).
-    let texels_per_unit = f32(species.counts.w) * 0.5;
-    let local_per_pixel = species.params.z * length(centre) / radius;
-    out.lod = max(log2(max(local_per_pixel * texels_per_unit, 1e-6)), 0.0);
+    out.lod = mip_level(centre, radius);
+    out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
     return out;
 }
 
@@ -121,7 +90,7 @@ var<private> g_alpha_cut: f32;
 fn sample_view(view: u32, t: f32) -> ViewSample {
     let f = lf_views[view];
     let p = g_eye + t * g_ray;
-    let uv = vec2<f32>(dot(p, f.right.xyz) * 0.5 + 0.5, 0.5 - dot(p, f.up.xyz) * 0.5);
+    let uv = view_uv(view, p);
     var s: ViewSample;
     s.colour = textureSampleLevel(lf_colour, lf_sampler, uv, i32(view), g_lod);
     s.data = textureSampleLevel(lf_data, lf_sampler, uv, i32(view), g_lod).xy;
@@ -139,9 +108,7 @@ fn sample_view(view: u32, t: f32) -> ViewSample {
 
 // Coverage of view `view` at ray point t, three mip levels coarser than the pixel's.
 fn coarse_coverage(view: u32, t: f32) -> f32 {
-    let f = lf_views[view];
-    let p = g_eye + t * g_ray;
-    let uv = vec2<f32>(dot(p, f.right.xyz) * 0.5 + 0.5, 0.5 - dot(p, f.up.xyz) * 0.5);
+    let uv = view_uv(view, g_eye + t * g_ray);
     return textureSampleLevel(lf_colour, lf_sampler, uv, i32(view), g_lod + 3.0).a;
 }
 
@@ -441,12 +408,16 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
         discard;
     }
     let albedo = h.colour.rgb / max(h.colour.a, 1e-4);
-    let occlusion = h.occlusion / max(h.colour.a, 1e-4);
+    let occlusion = clamp(h.occlusion / max(h.colour.a, 1e-4), 0.0, 1.0);
     let local = g_eye + h.t * g_ray;
     let rel = in.centre + rotate_yaw(local * in.radius, in.yaw);
     let clip = frame.view_proj * vec4<f32>(rel, 1.0);
+    // The sun's path through the crown to P_v, in tree heights (local units × radius).
+    let path = light_path(local, unrotate_yaw(frame.sun_dir.xyz, in.yaw), in.lod) * species.sphere.w;
+    let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
+    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, in.tree.x - rel.z, in.tree.y);
     var out: ImpostorOut;
-    out.colour = vec4<f32>(tonemap(apply_haze(tree_radiance(albedo, clamp(occlusion, 0.0, 1.0)), length(rel))), 1.0);
+    out.colour = vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
     out.depth = clamp(clip.z / clip.w, 0.0, 1.0);
     return out;
 }

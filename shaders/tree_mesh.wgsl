@@ -21,7 +21,8 @@ struct BakeView {
     // xyz: bounding sphere centre (model units), w: its radius.
     sphere: vec4<f32>,
 };
-@group(2) @binding(0) var<uniform> bake_view: BakeView;
+// Group 0 holds only this in the bake (binding 0 is the scene's frame, unused there).
+@group(0) @binding(1) var<uniform> bake_view: BakeView;
 
 struct ModelOut {
     @builtin(position) position: vec4<f32>,
@@ -31,6 +32,11 @@ struct ModelOut {
     @location(3) occlusion: f32,
     // Scene only: camera-relative position, for haze.
     @location(4) rel_pos: vec3<f32>,
+    // Scene only: position in the light field's frame (bounding sphere = unit sphere).
+    @location(5) local: vec3<f32>,
+    @location(6) @interpolate(flat) yaw: vec2<f32>,
+    // Scene only: x camera-relative height of the tree's top, y spacing, z ground n.z, w mip.
+    @location(7) @interpolate(flat) tree: vec4<f32>,
 };
 
 // Albedo of a model fragment; false where the leaf texture cuts it out.
@@ -58,6 +64,9 @@ fn vs_bake(v: ModelIn) -> ModelOut {
     out.textured = v.textured;
     out.occlusion = v.occlusion;
     out.rel_pos = vec3<f32>(0.0);
+    out.local = p;
+    out.yaw = vec2<f32>(1.0, 0.0);
+    out.tree = vec4<f32>(0.0);
     return out;
 }
 
@@ -85,14 +94,18 @@ struct TreeInstanceIn {
     @location(5) base: vec3<f32>,
     @location(6) height: f32,
     @location(7) yaw: vec2<f32>,
+    @location(8) stand: vec2<f32>,
 };
 
 @vertex
 fn vs_scene(v: ModelIn, inst: TreeInstanceIn) -> ModelOut {
     // Clockwise yaw: model north turns to the yaw heading (as in impostor.wgsl).
-    let p = v.position * inst.height;
-    let rel = inst.base + vec3<f32>(inst.yaw.x * p.x + inst.yaw.y * p.y, -inst.yaw.y * p.x + inst.yaw.x * p.y, p.z);
+    let rel = inst.base + rotate_yaw(v.position * inst.height, inst.yaw);
+    let centre = inst.base + rotate_yaw(species.sphere.xyz * inst.height, inst.yaw);
     var out: ModelOut;
+    out.local = (v.position - species.sphere.xyz) / species.sphere.w;
+    out.yaw = inst.yaw;
+    out.tree = vec4<f32>(inst.base.z + inst.height, inst.stand, mip_level(centre, species.sphere.w * inst.height));
     out.position = frame.view_proj * vec4<f32>(rel, 1.0);
     out.uv = v.uv;
     out.albedo = v.albedo;
@@ -108,5 +121,9 @@ fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
     if (!model_albedo(in, &albedo)) {
         discard;
     }
-    return vec4<f32>(tonemap(apply_haze(tree_radiance(albedo, in.occlusion), length(in.rel_pos))), 1.0);
+    // Lit as the impostors are: the sun's path through the crown from the light field's views.
+    let path = light_path(in.local, unrotate_yaw(frame.sun_dir.xyz, in.yaw), in.tree.w) * species.sphere.w;
+    let v_dot_l = dot(-normalize(in.rel_pos), frame.sun_dir.xyz);
+    let radiance = forest_radiance(albedo, in.occlusion, path, v_dot_l, in.tree.z, in.tree.x - in.rel_pos.z, in.tree.y);
+    return vec4<f32>(tonemap(apply_haze(radiance, length(in.rel_pos))), 1.0);
 }

@@ -56,6 +56,11 @@ pub struct Tree {
     pub height: f64,
     /// Rotation about the vertical, degrees clockwise.
     pub yaw_deg: f64,
+    /// Mean distance to its neighbours, metres, for the sky's occlusion between trees
+    /// (1/√density); negative for a tree standing alone.
+    pub spacing_m: f64,
+    /// z of the ground's normal under the tree, for the sky's occlusion by the slope.
+    pub ground_normal_z: f64,
 }
 
 /// Everything needed to draw any frame of a scenario.
@@ -111,6 +116,8 @@ impl Scene {
                     base: xy.extend(terrain.heightmap.height_at(xy)),
                     height: t.height_m.unwrap_or(scenario.species[species].height_m),
                     yaw_deg: t.yaw_deg,
+                    spacing_m: -1.0,
+                    ground_normal_z: terrain.heightmap.slope_deg_at(xy).to_radians().cos(),
                 }
             })
             .collect();

@@ -238,8 +238,8 @@ fn error_vs_time_report_has_its_schema_and_hybrid_between_iterative_and_raycast(
     };
     let (it, rc, hy) = (default_rmse("iterative"), default_rmse("raycast"), default_rmse("hybrid"));
     // Between the two, where matching ray casting within the issue's own 10% target counts:
-    // measured at 128 px the hybrid's RMSE is 2% below ray casting's (33.9 against 34.7),
-    // since it keeps the iterative answer where all views agree; at 256 px it is 5% above.
+    // measured at 128 px the hybrid's RMSE is 1% below ray casting's (32.6 against 33.0),
+    // since it keeps the iterative answer where all views agree; at 256 px it is above.
     assert!(hy <= it && hy >= 0.9 * rc, "hybrid's error lies between ray casting's and iterative's: {rc} ≤ {hy} ≤ {it}");
     assert_eq!(default_rmse("geometry"), 0.0);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();

@@ -57,8 +57,7 @@ fn fixture(species: Species) -> Fixture {
 fn render(f: &Fixture, mode: TreeMode, input: &FrameInput) -> Capture {
     let ctx = gpu();
     let mut bench = Bench::new(ctx, SIZE);
-    let lightfields = if mode == TreeMode::Geometry { vec![] } else { vec![f.bake.clone()] };
-    let mut renderer = bench.renderer(&f.scene, &lightfields);
+    let mut renderer = bench.renderer(&f.scene, std::slice::from_ref(&f.bake));
     renderer.set_tree_mode(&ctx.device, mode);
     bench.capture(&mut renderer, &f.scene, input, 1)
 }
@@ -95,23 +94,23 @@ fn check(name: &str, m: Metrics, max_rmse: f64, min_iou: f64, max_depth: f64) {
 #[test]
 fn bunny_impostors_match_the_mesh_at_held_out_directions() {
     let f = fixture(bunny());
-    // Measured (lavapipe, 128 px), RMSE / IoU / depth error: billboard 72.7 / 0.842 / 0.233,
-    // iterative 50.6 / 0.924 / 0.018, raycast 33.0 / 0.969 / 0.008, hybrid 32.3 / 0.970 / 0.015.
-    check("billboard", measure(&f, TreeMode::Billboard), 87.0, 0.78, 0.35);
-    check("iterative", measure(&f, TreeMode::Iterative), 60.0, 0.89, 0.04);
-    check("raycast", measure(&f, TreeMode::Raycast), 40.0, 0.95, 0.02);
-    check("hybrid", measure(&f, TreeMode::Hybrid), 40.0, 0.95, 0.025);
+    // Measured (lavapipe, 128 px), RMSE / IoU / depth error: billboard 67.4 / 0.842 / 0.233,
+    // iterative 47.2 / 0.924 / 0.018, raycast 31.3 / 0.969 / 0.008, hybrid 31.0 / 0.970 / 0.015.
+    check("billboard", measure(&f, TreeMode::Billboard), 81.0, 0.78, 0.35);
+    check("iterative", measure(&f, TreeMode::Iterative), 57.0, 0.89, 0.04);
+    check("raycast", measure(&f, TreeMode::Raycast), 38.0, 0.95, 0.02);
+    check("hybrid", measure(&f, TreeMode::Hybrid), 38.0, 0.95, 0.025);
 }
 
 #[test]
 fn procedural_tree_impostors_match_the_mesh_at_held_out_directions() {
     let f = fixture(oak());
-    // Measured (lavapipe, 128 px), RMSE / IoU / depth error: billboard 58.2 / 0.676 / 0.275,
-    // iterative 50.3 / 0.761 / 0.123, raycast 48.3 / 0.789 / 0.093, hybrid 49.1 / 0.788 / 0.135.
-    check("billboard", measure(&f, TreeMode::Billboard), 70.0, 0.60, 0.4);
-    check("iterative", measure(&f, TreeMode::Iterative), 60.0, 0.70, 0.2);
-    check("raycast", measure(&f, TreeMode::Raycast), 58.0, 0.73, 0.15);
-    check("hybrid", measure(&f, TreeMode::Hybrid), 59.0, 0.73, 0.2);
+    // Measured (lavapipe, 128 px), RMSE / IoU / depth error: billboard 53.0 / 0.676 / 0.275,
+    // iterative 45.6 / 0.761 / 0.123, raycast 43.4 / 0.789 / 0.093, hybrid 44.3 / 0.788 / 0.135.
+    check("billboard", measure(&f, TreeMode::Billboard), 64.0, 0.60, 0.4);
+    check("iterative", measure(&f, TreeMode::Iterative), 55.0, 0.70, 0.2);
+    check("raycast", measure(&f, TreeMode::Raycast), 52.0, 0.73, 0.15);
+    check("hybrid", measure(&f, TreeMode::Hybrid), 53.0, 0.73, 0.2);
 }
 
 #[test]
@@ -296,4 +295,27 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     }
     let total = (from_near + from_far + other) as f64;
     assert!(from_near as f64 > 0.3 * total && from_far as f64 > 0.3 * total, "near {from_near}, far {from_far}, neither {other}");
+}
+
+fn mean_luma(c: &Capture) -> f64 {
+    let covered: Vec<f64> = c.image.pixels().filter(|p| p[3] > 0).map(|p| f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])).collect();
+    covered.iter().sum::<f64>() / covered.len().max(1) as f64
+}
+
+#[test]
+fn trees_are_lit_through_their_crowns_with_a_hot_spot_and_their_neighbours_shade_them() {
+    let mut f = fixture(oak());
+    // SUN is at azimuth 225°, elevation 50°: look with it behind the camera, then against it.
+    let towards_sun = SUN.direction();
+    let with_sun_behind = render(&f, TreeMode::Hybrid, &view_from(&f.scene, towards_sun));
+    let against_sun = render(&f, TreeMode::Hybrid, &view_from(&f.scene, DVec3::new(-towards_sun.x, -towards_sun.y, towards_sun.z)));
+    let (lit, dark) = (mean_luma(&with_sun_behind), mean_luma(&against_sun));
+    // Measured on lavapipe: 305 against 235 (1.30×).
+    assert!(lit > 1.15 * dark, "the sunlit side with the hot spot ({lit:.0}) is brighter than the far side ({dark:.0})");
+    // The same tree with neighbours 3 m apart sees less sky below its top.
+    let side = view_from(&f.scene, DVec3::new(1.0, 0.2, 0.3));
+    let alone = mean_luma(&render(&f, TreeMode::Hybrid, &side));
+    f.scene.trees[0].spacing_m = 3.0;
+    let in_forest = mean_luma(&render(&f, TreeMode::Hybrid, &side));
+    assert!(in_forest < 0.95 * alone, "in a dense forest ({in_forest:.0}) darker than alone ({alone:.0})");
 }

@@ -132,6 +132,8 @@ pub fn tile_trees(layer: &ScatterLayer, index: usize, hm: &Heightmap, tile: (i64
             base: DVec3::new(xy.x, xy.y, z),
             height: layer.height_m * (1.0 + layer.height_variation * (2.0 * grow - 1.0)),
             yaw_deg: yaw * 360.0,
+            spacing_m: spacing,
+            ground_normal_z: slope.to_radians().cos(),
         });
     }
     out

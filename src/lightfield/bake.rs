@@ -161,7 +161,8 @@ pub fn bake(device: &wgpu::Device, queue: &wgpu::Queue, model: &TreeModel, setti
     let view_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some("bake view"),
         entries: &[wgpu::BindGroupLayoutEntry {
-            binding: 0,
+            // Binding 1 of group 0: tree_mesh.wgsl's bake view (binding 0 is the scene's frame).
+            binding: 1,
             visibility: wgpu::ShaderStages::VERTEX,
             ty: wgpu::BindingType::Buffer {
                 ty: wgpu::BufferBindingType::Uniform,
@@ -193,7 +194,7 @@ pub fn bake(device: &wgpu::Device, queue: &wgpu::Queue, model: &TreeModel, setti
         label: Some("bake view"),
         layout: &view_layout,
         entries: &[wgpu::BindGroupEntry {
-            binding: 0,
+            binding: 1,
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                 buffer: &uniform_buffer,
                 offset: 0,
@@ -258,8 +259,8 @@ pub fn bake(device: &wgpu::Device, queue: &wgpu::Queue, model: &TreeModel, setti
                 multiview_mask: None,
             });
             pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &view_group, &[(UNIFORM_STRIDE * u64::from(v)) as u32]);
             pass.set_bind_group(1, &buffers.bind_group, &[]);
-            pass.set_bind_group(2, &view_group, &[(UNIFORM_STRIDE * u64::from(v)) as u32]);
             pass.set_vertex_buffer(0, buffers.vertices.slice(..));
             pass.set_index_buffer(buffers.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..buffers.index_count, 0, 0..1);
@@ -295,7 +296,7 @@ fn bake_pipeline(device: &wgpu::Device, model_layout: &wgpu::BindGroupLayout, vi
     });
     let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some("bake"),
-        bind_group_layouts: &[None, Some(model_layout), Some(view_layout)],
+        bind_group_layouts: &[Some(view_layout), Some(model_layout)],
         immediate_size: 0,
     });
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {

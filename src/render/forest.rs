@@ -20,6 +20,8 @@ struct TreeInstance {
     base: [f32; 3],
     height: f32,
     yaw: [f32; 2],
+    /// Spacing to the neighbours (metres, < 0: none) and the ground normal's z.
+    stand: [f32; 2],
 }
 
 /// Keep in sync with `Species` in impostor.wgsl.
@@ -72,7 +74,7 @@ impl InstanceList {
     }
 }
 
-const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 3] = wgpu::vertex_attr_array![5 => Float32x3, 6 => Float32, 7 => Float32x2];
+const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 4] = wgpu::vertex_attr_array![5 => Float32x3, 6 => Float32, 7 => Float32x2, 8 => Float32x2];
 
 fn instance_layout() -> wgpu::VertexBufferLayout<'static> {
     wgpu::VertexBufferLayout {
@@ -161,6 +163,9 @@ impl ForestPass {
                 }
             })
             .collect();
+        for s in scene.species.iter().skip(lightfields.len()) {
+            tracing::warn!("species {} has no light field: its trees are not drawn", s.name);
+        }
         let mut pass = ForestPass {
             frame_layout: frame_layout.clone(),
             model_layout,
@@ -205,11 +210,10 @@ impl ForestPass {
             label: Some(name),
             source: wgpu::ShaderSource::Wgsl(shaders::source(name).into()),
         });
-        let layouts: Vec<Option<&wgpu::BindGroupLayout>> = if geometry {
-            vec![Some(&self.frame_layout), Some(&self.model_layout)]
-        } else {
-            vec![Some(&self.frame_layout), Some(&self.lightfield_layout), Some(&self.species_layout)]
-        };
+        // Both read the species' light field (group 2) and uniforms (group 3): the mesh for the
+        // sun's path through its crown, so that both are lit alike.
+        let model = if geometry { Some(&self.model_layout) } else { None };
+        let layouts = [Some(&self.frame_layout), model, Some(&self.lightfield_layout), Some(&self.species_layout)];
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &layouts, immediate_size: 0 });
         let mode_constant = [
             ("MODE", f64::from(match mode {
@@ -275,7 +279,12 @@ impl ForestPass {
             }
             let yaw = t.yaw_deg.to_radians();
             let base = (t.base - eye).as_vec3();
-            let instance = TreeInstance { base: base.to_array(), height: t.height as f32, yaw: [yaw.cos() as f32, yaw.sin() as f32] };
+            let instance = TreeInstance {
+                base: base.to_array(),
+                height: t.height as f32,
+                yaw: [yaw.cos() as f32, yaw.sin() as f32],
+                stand: [t.spacing_m as f32, t.ground_normal_z as f32],
+            };
             let distance = centre.length();
             let crossfades = lod_on && self.species[t.species].lightfield.is_some();
             drawn += 1;
@@ -316,21 +325,14 @@ impl ForestPass {
         let mut pass = super::begin_scene_pass(encoder, "forest", color, depth, wgpu::LoadOp::Load, timestamp_writes);
         pass.set_bind_group(0, frame_bind_group, &[]);
         for s in &self.species {
-            match (&s.lightfield, self.mode) {
-                (Some((textures, _)), mode) if mode != TreeMode::Geometry => {
-                    pass.set_bind_group(1, &textures.bind_group, &[]);
-                    pass.set_bind_group(2, &s.uniform_group, &[]);
-                    let near_role = if s.crossfade { Role::Near } else { Role::All };
-                    let far = s.crossfade.then_some((&s.far, (self.far_mode, Role::Far)));
-                    for (list, key) in std::iter::once((&s.near, (mode, near_role))).chain(far) {
-                        if list.count > 0 {
-                            pass.set_pipeline(&self.pipelines[&key]);
-                            pass.set_vertex_buffer(0, list.buffer.slice(..));
-                            pass.draw(0..36, 0..list.count);
-                        }
-                    }
-                }
-                _ if s.near.count > 0 => {
+            // Every tree pipeline reads the light field: a species without one is not drawn.
+            let Some((textures, _)) = &s.lightfield else {
+                continue;
+            };
+            pass.set_bind_group(2, &textures.bind_group, &[]);
+            pass.set_bind_group(3, &s.uniform_group, &[]);
+            if self.mode == TreeMode::Geometry {
+                if s.near.count > 0 {
                     pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
                     pass.set_bind_group(1, &s.model.bind_group, &[]);
                     pass.set_vertex_buffer(0, s.model.vertices.slice(..));
@@ -338,7 +340,16 @@ impl ForestPass {
                     pass.set_index_buffer(s.model.indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..s.model.index_count, 0, 0..s.near.count);
                 }
-                _ => {}
+                continue;
+            }
+            let near_role = if s.crossfade { Role::Near } else { Role::All };
+            let far = s.crossfade.then_some((&s.far, (self.far_mode, Role::Far)));
+            for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(far) {
+                if list.count > 0 {
+                    pass.set_pipeline(&self.pipelines[&key]);
+                    pass.set_vertex_buffer(0, list.buffer.slice(..));
+                    pass.draw(0..36, 0..list.count);
+                }
             }
         }
     }

@@ -126,8 +126,9 @@ pub struct Renderer {
 impl Renderer {
     /// Uploads `scene` and builds the pipelines its plan needs, for colour targets of
     /// `color_format`. `lightfields` holds one cooked light field per species, in order (see
-    /// `lightfield::cook`); it may be empty when trees are drawn as geometry, and a species
-    /// without one is drawn as geometry.
+    /// `lightfield::cook`): every tree mode reads it (the meshes for the sun's path through
+    /// the crown), and a species without one is not drawn. It may be empty for scenes
+    /// without trees.
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,

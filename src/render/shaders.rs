@@ -1,10 +1,13 @@
 //! WGSL sources, composed from the files in `shaders/`: each pipeline's file is prefixed with
-//! the shared `frame.inc.wgsl` (and the impostor's with `views.inc.wgsl`).
+//! the shared `frame.inc.wgsl` (and the tree pipelines' with `views.inc.wgsl` and
+//! `lightfield.inc.wgsl`).
 
 /// Shared per-frame declarations.
 const FRAME_INC: &str = include_str!("../../shaders/frame.inc.wgsl");
 /// The view layout and weights, mirroring src/lightfield/views.rs.
 const VIEWS_INC: &str = include_str!("../../shaders/views.inc.wgsl");
+/// A species' light field bindings and the light's path through the crown.
+const LIGHTFIELD_INC: &str = include_str!("../../shaders/lightfield.inc.wgsl");
 
 /// Pipeline names with their files.
 const PIPELINES: [(&str, &str); 4] = [
@@ -20,8 +23,8 @@ const PIPELINES: [(&str, &str); 4] = [
 /// If `name` is not one of sylva's pipelines (a programming error).
 pub fn source(name: &str) -> String {
     let body = PIPELINES.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).unwrap_or_else(|| panic!("no shader {name}"));
-    let views = if name == "impostor" { VIEWS_INC } else { "" };
-    format!("{FRAME_INC}\n{views}\n{body}")
+    let trees = if name == "impostor" || name == "tree_mesh" { format!("{VIEWS_INC}\n{LIGHTFIELD_INC}") } else { String::new() };
+    format!("{FRAME_INC}\n{trees}\n{body}")
 }
 
 /// Every pipeline's source with its name, for validation in tests.

@@ -25,6 +25,7 @@ pub struct FrameUniforms {
     pub exposure: f32,
     pub haze_per_m: f32,
     pub sim_time_s: f32,
+    pub tree_light: [f32; 4],
 }
 
 fn vec4(v: Vec3) -> [f32; 4] {
@@ -62,6 +63,7 @@ impl FrameUniforms {
             exposure: BASE_EXPOSURE * settings.exposure as f32,
             haze_per_m: (3.912 / settings.visibility_m) as f32,
             sim_time_s: input.sim_time_s as f32,
+            tree_light: [settings.tree_light.tau as f32, settings.tree_light.hot_spot_a1 as f32, settings.tree_light.hot_spot_a2 as f32, 0.0],
         }
     }
 }

@@ -191,7 +191,9 @@ pub fn error_vs_time(ctx: &GpuContext, scene: &Scene, options: ReportOptions, ca
         let mut render = scene.render.clone();
         render.trees = TreeMode::Geometry;
         let reference_scene = bench_scene(species, scene.bake, render.clone());
-        let mut geometry = bench.renderer(&reference_scene, &[]);
+        // The mesh is lit with the light's path from the scenario's own bake, like every mode.
+        let (reference_bake, _) = cook(&ctx.device, &ctx.queue, &species.name, &species.model, scene.bake, cache_dir);
+        let mut geometry = bench.renderer(&reference_scene, std::slice::from_ref(&reference_bake));
         let references: Vec<_> = dirs.iter().map(|(_, d)| bench.capture(&mut geometry, &reference_scene, &view_from(&reference_scene, *d), options.repeats)).collect();
         let save = |mode: &str, k: usize, img: &image::RgbaImage| {
             if let Some(dir) = images {

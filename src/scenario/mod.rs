@@ -233,6 +233,49 @@ pub struct RenderDesc {
     /// Parameters of the impostor reconstruction.
     #[serde(default)]
     pub impostor: ImpostorParams,
+    /// How trees are lit.
+    #[serde(default)]
+    pub tree_light: TreeLightDesc,
+}
+
+/// The trees' Bruneton–Neyret lighting (Fang et al. eq. 10–12).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TreeLightDesc {
+    /// Extinction of sunlight through the crown per tree height, in [0, 100]. Default: 10
+    /// (the paper's τ).
+    #[serde(default = "default_tau", deserialize_with = "check::tau")]
+    pub tau: f64,
+    /// Hot spot strength a1 of f(v, l) = 1 − a1·(1 − exp(−a2·acos(v·l))), in [0, 1].
+    /// Default: 0.5.
+    #[serde(default = "default_a1", deserialize_with = "check::unit")]
+    pub hot_spot_a1: f64,
+    /// Hot spot sharpness a2 per radian, in [0, 50]. Default: 4.
+    #[serde(default = "default_a2", deserialize_with = "check::hot_spot_a2")]
+    pub hot_spot_a2: f64,
+}
+
+fn default_tau() -> f64 {
+    10.0
+}
+fn default_a1() -> f64 {
+    0.5
+}
+fn default_a2() -> f64 {
+    4.0
+}
+
+impl Default for TreeLightDesc {
+    fn default() -> Self {
+        TreeLightDesc { tau: default_tau(), hot_spot_a1: default_a1(), hot_spot_a2: default_a2() }
+    }
+}
+
+impl TreeLightDesc {
+    /// The lighting parameters.
+    pub fn params(&self) -> crate::lighting::TreeLightParams {
+        crate::lighting::TreeLightParams { tau: self.tau, hot_spot_a1: self.hot_spot_a1, hot_spot_a2: self.hot_spot_a2 }
+    }
 }
 
 fn default_size() -> (u32, u32) {
@@ -270,6 +313,7 @@ impl Default for RenderDesc {
             forest_distance_m: default_forest_distance_m(),
             trees: TreeMode::default(),
             impostor: ImpostorParams::default(),
+            tree_light: TreeLightDesc::default(),
         }
     }
 }

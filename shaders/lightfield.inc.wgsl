@@ -1,0 +1,74 @@
+// A species' light field and its parameters, shared by the impostors (which reconstruct
+// trees from it) and the tree meshes (which read the light's path through the crown from it,
+// so that both are lit alike). Group 2: the light field; group 3: the species.
+
+// Keep in sync with `ViewFrame` in src/lightfield/textures.rs.
+struct ViewFrame {
+    right: vec4<f32>,
+    up: vec4<f32>,
+    back: vec4<f32>,
+};
+
+@group(2) @binding(0) var lf_colour: texture_2d_array<f32>;
+@group(2) @binding(1) var lf_data: texture_2d_array<f32>;
+@group(2) @binding(2) var lf_sampler: sampler;
+@group(2) @binding(3) var<storage, read> lf_views: array<ViewFrame>;
+
+// Keep in sync with `SpeciesUniforms` in src/render/forest.rs.
+struct Species {
+    // xyz: bounding sphere centre in model units (tree height 1); w: its radius.
+    sphere: vec4<f32>,
+    // x: lattice N, y: most iterations, z: ray steps across the sphere, w: view resolution.
+    counts: vec4<u32>,
+    // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: unused.
+    params: vec4<f32>,
+    // x, y: distances (metres) where the crossfade to the far mode starts and ends.
+    lod: vec4<f32>,
+};
+@group(3) @binding(0) var<uniform> species: Species;
+
+// Clockwise rotation by the tree's yaw (model north turns to the yaw heading), and back.
+fn rotate_yaw(p: vec3<f32>, cs: vec2<f32>) -> vec3<f32> {
+    return vec3<f32>(cs.x * p.x + cs.y * p.y, -cs.y * p.x + cs.x * p.y, p.z);
+}
+fn unrotate_yaw(p: vec3<f32>, cs: vec2<f32>) -> vec3<f32> {
+    return vec3<f32>(cs.x * p.x - cs.y * p.y, cs.y * p.x + cs.x * p.y, p.z);
+}
+
+// Mip level of a tree whose sphere (radius in metres) is centred at camera-relative `centre`:
+// baked texels per screen pixel at its distance, so small trees do not shimmer.
+fn mip_level(centre: vec3<f32>, radius: f32) -> f32 {
+    let texels_per_unit = f32(species.counts.w) * 0.5;
+    let local_per_pixel = species.params.z * length(centre) / radius;
+    return max(log2(max(local_per_pixel * texels_per_unit, 1e-6)), 0.0);
+}
+
+// Texture coordinates of local point p in view `view`.
+fn view_uv(view: u32, p: vec3<f32>) -> vec2<f32> {
+    let f = lf_views[view];
+    return vec2<f32>(dot(p, f.right.xyz) * 0.5 + 0.5, 0.5 - dot(p, f.up.xyz) * 0.5);
+}
+
+// Length of the sun's path through the crown to local point p (bounding radius 1), from the
+// three views nearest the sun direction l: each view looking along -l stores where the sun
+// ray first meets the tree; the path is how far p lies behind that (Fang et al. sec. 4: one
+// iterative step in the light's views gives P_l; this is |P_l - P_v|). Views that see
+// nothing there give no path.
+fn light_path(p: vec3<f32>, l: vec3<f32>, lod: f32) -> f32 {
+    let w = view_weights(species.counts.x, l);
+    var path = 0.0;
+    var total = 0.0;
+    for (var i = 0u; i < 3u; i++) {
+        let v = w.views[i];
+        let uv = view_uv(v, p);
+        let colour = textureSampleLevel(lf_colour, lf_sampler, uv, i32(v), lod);
+        let depth = textureSampleLevel(lf_data, lf_sampler, uv, i32(v), lod).x;
+        if (colour.a >= 0.25) {
+            // z of the first surface the sun meets, against p's own z along the view axis.
+            let entry = 1.0 - 2.0 * depth;
+            path += w.weights[i] * max(entry - dot(p, lf_views[v].back.xyz), 0.0);
+            total += w.weights[i];
+        }
+    }
+    return select(0.0, path / total, total > 0.0);
+}
