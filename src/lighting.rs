@@ -151,9 +151,7 @@ pub fn slope_occlusion(normal_z: f64) -> f64 {
 /// `path` tree heights of crown with the hot spot, plus the sky through the self-occlusion δ,
 /// the neighbours and the slope. The phase function is taken isotropic and normalised so that
 /// an unshadowed point reflects the sun like a Lambertian surface facing it.
-/// The forest shaders do not use it yet: they shade trees with `tree_radiance` in
-/// frame.inc.wgsl (albedo × δ × sky and sun on a horizontal surface); this is the model, with
-/// its known answers, that they are to mirror.
+/// Keep in sync with `forest_radiance` in shaders/frame.inc.wgsl.
 #[allow(clippy::too_many_arguments)]
 pub fn tree_radiance(light: &Lighting, p: &TreeLightParams, albedo: Vec3, self_occlusion: f64, path: f64, v_dot_l: f64, ground_normal_z: f64, depth_m: f64, spacing_m: f64) -> Vec3 {
     let sun = light.sun_irradiance * (crown_transmittance(p.tau, path) * hot_spot(v_dot_l, p.hot_spot_a1, p.hot_spot_a2)) as f32;
