@@ -171,8 +171,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
             // Every tree mode reads the light fields (geometry for the sun's path through crowns).
-            let draws_trees = !scene.trees.is_empty() || (!scene.forest.is_empty() && scene.render.forest_distance_m > 0.0);
-            let cooked = if !draws_trees {
+            let cooked = if !scene.draws_trees() {
                 Vec::new()
             } else {
                 cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))

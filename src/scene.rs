@@ -157,6 +157,17 @@ impl Scene {
         })
     }
 
+    /// Whether the scene's frames draw any tree: trees placed one by one, or a forest drawn
+    /// within a positive distance.
+    pub fn draws_trees(&self) -> bool {
+        !self.trees.is_empty() || self.streams_forest()
+    }
+
+    /// Whether the scattered forest is drawn (it has layers and a positive distance).
+    pub fn streams_forest(&self) -> bool {
+        !self.forest.is_empty() && self.render.forest_distance_m > 0.0
+    }
+
     /// Simulation time of frame `k`: k·dt, computed from k so that no error accumulates.
     pub fn sim_time(&self, k: u64) -> f64 {
         k as f64 * self.dt_s

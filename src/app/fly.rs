@@ -148,11 +148,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         adapter: ctx.info.clone(),
         scenario: scene.name.clone(),
         size: [size.0, size.1],
-        trees_mode: if scene.trees.is_empty() && (scene.forest.is_empty() || scene.render.forest_distance_m <= 0.0) {
-            "none".into()
-        } else {
-            trees_mode.name().into()
-        },
+        trees_mode: if scene.draws_trees() { trees_mode.name().into() } else { "none".into() },
         dt_s: scene.dt_s,
         budget_ms,
         summary: Summary::of(&frames),

@@ -169,7 +169,8 @@ impl Renderer {
             &scene.terrain,
             scene.height_range_m,
         );
-        let forest = (!scene.trees.is_empty() || (!scene.forest.is_empty() && scene.render.forest_distance_m > 0.0))
+        let forest = scene
+            .draws_trees()
             .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields));
         let plan = Self::plan_for(scene, lightfields.len());
         tracing::info!("{plan}");
@@ -189,8 +190,8 @@ impl Renderer {
         let chunks = &scene.terrain.chunks;
         let mut passes = vec!["sky", "terrain"];
         let mut omitted = vec!["no shadow pass: tree shadows are not drawn yet".to_owned()];
-        let streams = !scene.forest.is_empty() && scene.render.forest_distance_m > 0.0;
-        if scene.trees.is_empty() && !streams {
+        let streams = scene.streams_forest();
+        if !scene.draws_trees() {
             omitted.push("no forest pass: the scenario draws no trees".into());
         } else {
             passes.push("forest");
