@@ -174,7 +174,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let cooked = if !scene.draws_trees() {
                 Vec::new()
             } else {
-                cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))
+                cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))?
             };
             let lightfields: Vec<_> = cooked.into_iter().map(|c| c.bake).collect();
             let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name));
@@ -188,7 +188,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
             let dir = cache.unwrap_or_else(default_cache_dir);
-            for c in cook_scene(&ctx, &scene, Some(&dir)) {
+            for c in cook_scene(&ctx, &scene, Some(&dir))? {
                 println!("{}", c.describe());
             }
             println!("cache: {}", dir.display());
@@ -200,6 +200,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
+            sylva::app::bake::check_views(&ctx, &scene)?;
             let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name).join("report"));
             let options = sylva::report::ReportOptions { size, repeats, quick };
             let images = out_dir.join("images");
@@ -266,7 +267,7 @@ struct InputError(String);
 /// Exit code for an error: input errors 2, no adapter 3, else 1.
 fn exit_code(err: &anyhow::Error) -> u8 {
     for cause in err.chain() {
-        if cause.is::<ScenarioError>() || cause.is::<SceneError>() || cause.is::<InputError>() {
+        if cause.is::<ScenarioError>() || cause.is::<SceneError>() || cause.is::<InputError>() || cause.is::<sylva::app::bake::TooManyViews>() {
             return 2;
         }
         if cause.is::<GpuError>() {

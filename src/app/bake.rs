@@ -40,10 +40,32 @@ impl Cooked {
     }
 }
 
+/// The scenario asks for more views than the adapter's texture arrays can hold.
+#[derive(Debug, thiserror::Error)]
+#[error("field `lightfield.views_n`: {views} views need {views} texture layers, and the adapter {adapter} allows {limit}: lower views_n")]
+pub struct TooManyViews {
+    /// Views asked for.
+    pub views: u32,
+    /// The adapter's limit.
+    pub limit: u32,
+    /// The adapter.
+    pub adapter: String,
+}
+
+/// Checks that the adapter's texture arrays hold a layer per view of the scene's bakes.
+pub fn check_views(ctx: &GpuContext, scene: &Scene) -> Result<(), TooManyViews> {
+    let (views, limit) = (scene.bake.layout.count(), ctx.device.limits().max_texture_array_layers);
+    if views > limit {
+        return Err(TooManyViews { views, limit, adapter: ctx.info.name.clone() });
+    }
+    Ok(())
+}
+
 /// Cooks every species of `scene` that trees use (in species order; unused species get a
 /// light field too, so indices match).
-pub fn cook_scene(ctx: &GpuContext, scene: &Scene, cache_dir: Option<&Path>) -> Vec<Cooked> {
-    scene
+pub fn cook_scene(ctx: &GpuContext, scene: &Scene, cache_dir: Option<&Path>) -> Result<Vec<Cooked>, TooManyViews> {
+    check_views(ctx, scene)?;
+    Ok(scene
         .species
         .iter()
         .map(|s| {
@@ -52,5 +74,5 @@ pub fn cook_scene(ctx: &GpuContext, scene: &Scene, cache_dir: Option<&Path>) -> 
             tracing::info!("light field {}", cooked.describe());
             cooked
         })
-        .collect()
+        .collect())
 }

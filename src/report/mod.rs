@@ -107,7 +107,8 @@ fn setting(mode: TreeMode, params: ImpostorParams, bake: BakeSettings, default: 
 }
 
 /// Every setting measured: each mode's default, then sweeps of one parameter at a time.
-fn settings(base: BakeSettings, quick: bool) -> Vec<(TreeMode, ImpostorParams, BakeSettings, bool)> {
+/// `max_layers`: the adapter's texture array limit; view counts above it are not measured.
+fn settings(base: BakeSettings, quick: bool, max_layers: u32) -> Vec<(TreeMode, ImpostorParams, BakeSettings, bool)> {
     let p = ImpostorParams::default();
     let mut out = vec![
         setting(TreeMode::Geometry, p, base, true),
@@ -137,7 +138,7 @@ fn settings(base: BakeSettings, quick: bool) -> Vec<(TreeMode, ImpostorParams, B
         BakeSettings { resolution: (base.resolution * 2).min(512), ..base },
         BakeSettings { depth_bits: if base.depth_bits == 16 { 8 } else { 16 }, ..base },
     ];
-    for bake in variants.into_iter().filter(|v| *v != base) {
+    for bake in variants.into_iter().filter(|v| *v != base && v.layout.count() <= max_layers) {
         for mode in [TreeMode::Iterative, TreeMode::Raycast, TreeMode::Hybrid] {
             out.push(setting(mode, p, bake, false));
         }
@@ -181,7 +182,7 @@ pub fn error_vs_time(ctx: &GpuContext, scene: &Scene, options: ReportOptions, ca
     let mut rows = Vec::new();
     for species in &scene.species {
         let radius_m = f64::from(species.model.bounds().radius) * TREE_HEIGHT_M;
-        let all = settings(scene.bake, options.quick);
+        let all = settings(scene.bake, options.quick, ctx.device.limits().max_texture_array_layers);
         let mut by_bake: Vec<BakeSettings> = Vec::new();
         for s in &all {
             if !by_bake.contains(&s.2) {
