@@ -21,9 +21,36 @@ struct Frame {
     sim_time_s: f32,
     // Tree lighting: x τ (extinction per tree height), y hot spot a1, z hot spot a2.
     tree_light: vec4<f32>,
+    // Camera-relative world -> the sun's shadow map (orthographic, depth 0 nearest the sun).
+    shadow_view_proj: mat4x4<f32>,
+    // x: 1 when the shadow map holds this frame's shadows, y: depth bias, z: 1 / map size.
+    shadow: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(2) var shadow_map: texture_depth_2d;
+@group(0) @binding(3) var shadow_sampler: sampler_comparison;
+
+// The sun's visibility at camera-relative point `rel`: V of Fang et al. eq. 10, from the
+// shadow map with 3×3 percentage-closer filtering; 1 outside the map or without one.
+fn sun_visibility(rel: vec3<f32>) -> f32 {
+    if (frame.shadow.x < 0.5) {
+        return 1.0;
+    }
+    let p = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
+    let uv = vec2<f32>(p.x * 0.5 + 0.5, 0.5 - p.y * 0.5);
+    if (any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0)) || p.z > 1.0) {
+        return 1.0;
+    }
+    var lit = 0.0;
+    for (var dy = -1; dy <= 1; dy++) {
+        for (var dx = -1; dx <= 1; dx++) {
+            let offset = vec2<f32>(f32(dx), f32(dy)) * frame.shadow.z;
+            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + offset, p.z - frame.shadow.y);
+        }
+    }
+    return lit / 9.0;
+}
 
 // Display-linear tone mapping; the sRGB target encodes it. Same as lighting::tonemap.
 fn tonemap(x: vec3<f32>) -> vec3<f32> {
@@ -36,12 +63,12 @@ fn apply_haze(radiance: vec3<f32>, distance: f32) -> vec3<f32> {
     return radiance * t + frame.sky_horizon.rgb * (1.0 - t);
 }
 
-// Bruneton–Neyret lighting of a tree point (Fang et al. eq. 10–12, V(P_l) = 1 until sun
-// shadows arrive), shared by tree meshes and impostors so that both are lit alike. The twin
+// Bruneton–Neyret lighting of a tree point (Fang et al. eq. 10–12; `visibility` is V(P_l),
+// the sun seen from where its ray enters the crown), shared by tree meshes and impostors so that both are lit alike. The twin
 // of lighting::tree_radiance (keep in sync): the sun through `path` tree heights of crown
 // with the hot spot f(v, l), plus the sky through the self-occlusion δ, the neighbours
 // (1 / (1 + d²/r²), r < 0: none) and the slope ((1 + n.z) / 2).
-fn forest_radiance(albedo: vec3<f32>, occlusion: f32, path: f32, v_dot_l: f32, ground_nz: f32, depth_m: f32, spacing_m: f32) -> vec3<f32> {
+fn forest_radiance(albedo: vec3<f32>, occlusion: f32, path: f32, v_dot_l: f32, ground_nz: f32, depth_m: f32, spacing_m: f32, visibility: f32) -> vec3<f32> {
     let transmittance = exp(-max(frame.tree_light.x, 0.0) * max(path, 0.0));
     // clamp: a dot product of unit vectors can exceed 1 by rounding, where acos is NaN.
     let hot_spot = 1.0 - frame.tree_light.y * (1.0 - exp(-frame.tree_light.z * acos(clamp(v_dot_l, -1.0, 1.0))));
@@ -51,7 +78,7 @@ fn forest_radiance(albedo: vec3<f32>, occlusion: f32, path: f32, v_dot_l: f32, g
         neighbours = 1.0 / (1.0 + d * d / max(spacing_m * spacing_m, 1e-12));
     }
     let slope = 0.5 * (1.0 + clamp(ground_nz, -1.0, 1.0));
-    let sun = frame.sun_irradiance.rgb * (transmittance * hot_spot);
+    let sun = frame.sun_irradiance.rgb * (transmittance * hot_spot * visibility);
     let sky = frame.sky_irradiance.rgb * (occlusion * neighbours * slope);
     return albedo * (sun + sky) / 3.14159265;
 }

@@ -363,32 +363,28 @@ fn crossfade_discards(in: ProxyOut) -> bool {
     return noise >= fade;
 }
 
-@fragment
-fn fs_main(in: ProxyOut) -> ImpostorOut {
-    if (crossfade_discards(in)) {
-        discard;
-    }
-    // Eye and ray in the tree's local frame (bounding sphere = unit sphere).
-    g_eye = unrotate_yaw(-in.centre, in.yaw) / in.radius;
-    g_ray = normalize(unrotate_yaw(in.rel_pos, in.yaw));
-    g_lod = in.lod;
-    g_alpha_cut = mix(0.5, 0.15, clamp(in.lod / 4.0, 0.0, 1.0));
+// Reconstructs the tree along the ray g_eye + t·g_ray (local frame), with the views around
+// `towards_viewer` (the direction from the tree to whoever looks: the eye, or the sun).
+fn trace(towards_viewer: vec3<f32>) -> Hit {
+    var miss: Hit;
+    miss.found = false;
+
     // Where the ray crosses the sphere; the segment before the eye does not count.
     let b = dot(g_eye, g_ray);
     let c = dot(g_eye, g_eye) - 1.0;
     let disc = b * b - c;
     if (disc <= 0.0) {
-        discard;
+        return miss;
     }
     let root = sqrt(disc);
     let t_in = max(-b - root, 0.0);
     let t_out = -b + root;
     if (t_out <= t_in) {
-        discard;
+        return miss;
     }
-    let w = view_weights(species.counts.x, g_eye);
+    let w = view_weights(species.counts.x, towards_viewer);
     // E: the ray meets the plane through the centre facing the eye (clamped into the sphere).
-    let towards_eye = clamp_to_hemisphere(g_eye);
+    let towards_eye = clamp_to_hemisphere(towards_viewer);
     let facing = dot(g_ray, towards_eye);
     var t_start = 0.5 * (t_in + t_out);
     if (abs(facing) > 1e-6) {
@@ -404,6 +400,20 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     } else {
         h = reconstruct_hybrid(w, t_start, t_in, t_out);
     }
+    return h;
+}
+
+@fragment
+fn fs_main(in: ProxyOut) -> ImpostorOut {
+    if (crossfade_discards(in)) {
+        discard;
+    }
+    // Eye and ray in the tree's local frame (bounding sphere = unit sphere).
+    g_eye = unrotate_yaw(-in.centre, in.yaw) / in.radius;
+    g_ray = normalize(unrotate_yaw(in.rel_pos, in.yaw));
+    g_lod = in.lod;
+    g_alpha_cut = mix(0.5, 0.15, clamp(in.lod / 4.0, 0.0, 1.0));
+    let h = trace(g_eye);
     if (!h.found) {
         discard;
     }
@@ -415,9 +425,29 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     // The sun's path through the crown to P_v, in tree heights (local units × radius).
     let path = light_path(local, unrotate_yaw(frame.sun_dir.xyz, in.yaw), in.lod) * species.sphere.w;
     let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
-    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, in.tree.x - rel.z, in.tree.y);
+    // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
+    let entry = rel + frame.sun_dir.xyz * (path * in.radius / species.sphere.w + 0.05 * in.radius);
+    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, in.tree.x - rel.z, in.tree.y, sun_visibility(entry));
     var out: ImpostorOut;
     out.colour = vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
     out.depth = clamp(clip.z / clip.w, 0.0, 1.0);
     return out;
+}
+
+// The sun's shadow map: the same reconstruction seen from the sun (orthographic: every ray
+// runs along -l), depth only, so trees shadow the terrain and each other as they look.
+@fragment
+fn fs_shadow(in: ProxyOut) -> @builtin(frag_depth) f32 {
+    let l = normalize(unrotate_yaw(frame.sun_dir.xyz, in.yaw));
+    g_ray = -l;
+    g_eye = unrotate_yaw(in.rel_pos - in.centre, in.yaw) / in.radius + l * 4.0;
+    g_lod = in.lod;
+    g_alpha_cut = mix(0.5, 0.15, clamp(in.lod / 4.0, 0.0, 1.0));
+    let h = trace(l);
+    if (!h.found) {
+        discard;
+    }
+    let rel = in.centre + rotate_yaw((g_eye + h.t * g_ray) * in.radius, in.yaw);
+    let clip = frame.view_proj * vec4<f32>(rel, 1.0);
+    return clamp(clip.z / clip.w, 0.0, 1.0);
 }

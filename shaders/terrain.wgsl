@@ -77,7 +77,7 @@ fn fs_main(in: TerrainOut) -> @location(0) vec4<f32> {
     let altitude = (in.height - terrain.height_min) * terrain.height_inv_range;
     let albedo = terrain_albedo(altitude, n.z);
     // Lambert sun plus the part of the sky a tilted surface sees: lighting::shade_terrain.
-    let sun = frame.sun_irradiance.rgb * max(dot(n, frame.sun_dir.xyz), 0.0);
+    let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * sun_visibility(in.rel_pos));
     let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z));
     let radiance = albedo * (sun + sky) / PI;
     return vec4<f32>(tonemap(apply_haze(radiance, length(in.rel_pos))), 1.0);

@@ -37,6 +37,8 @@ struct ModelOut {
     @location(6) @interpolate(flat) yaw: vec2<f32>,
     // Scene only: x camera-relative height of the tree's top, y spacing, z ground n.z, w mip.
     @location(7) @interpolate(flat) tree: vec4<f32>,
+    // Scene only: the tree's height, metres.
+    @location(8) @interpolate(flat) height: f32,
 };
 
 // Albedo of a model fragment; false where the leaf texture cuts it out.
@@ -67,6 +69,7 @@ fn vs_bake(v: ModelIn) -> ModelOut {
     out.local = p;
     out.yaw = vec2<f32>(1.0, 0.0);
     out.tree = vec4<f32>(0.0);
+    out.height = 1.0;
     return out;
 }
 
@@ -105,6 +108,7 @@ fn vs_scene(v: ModelIn, inst: TreeInstanceIn) -> ModelOut {
     var out: ModelOut;
     out.local = (v.position - species.sphere.xyz) / species.sphere.w;
     out.yaw = inst.yaw;
+    out.height = inst.height;
     out.tree = vec4<f32>(inst.base.z + inst.height, inst.stand, mip_level(centre, species.sphere.w * inst.height));
     out.position = frame.view_proj * vec4<f32>(rel, 1.0);
     out.uv = v.uv;
@@ -124,6 +128,17 @@ fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
     // Lit as the impostors are: the sun's path through the crown from the light field's views.
     let path = light_path(in.local, unrotate_yaw(frame.sun_dir.xyz, in.yaw), in.tree.w) * species.sphere.w;
     let v_dot_l = dot(-normalize(in.rel_pos), frame.sun_dir.xyz);
-    let radiance = forest_radiance(albedo, in.occlusion, path, v_dot_l, in.tree.z, in.tree.x - in.rel_pos.z, in.tree.y);
+    // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
+    let entry = in.rel_pos + frame.sun_dir.xyz * ((path + 0.05 * species.sphere.w) * in.height);
+    let radiance = forest_radiance(albedo, in.occlusion, path, v_dot_l, in.tree.z, in.tree.x - in.rel_pos.z, in.tree.y, sun_visibility(entry));
     return vec4<f32>(tonemap(apply_haze(radiance, length(in.rel_pos))), 1.0);
+}
+
+// The sun's shadow map: the mesh seen from the sun, depth only; leaf cards keep their cut-out.
+@fragment
+fn fs_shadow_mesh(in: ModelOut) {
+    var albedo: vec3<f32>;
+    if (!model_albedo(in, &albedo)) {
+        discard;
+    }
 }

@@ -292,3 +292,36 @@ fn scatter_exports_the_same_trees_every_time_within_the_limits() {
     let o = sylva(&["scatter", "scenarios/demo.ron", "--csv", "/dev/null", "--region", "5,5,1,1"]);
     assert_eq!(o.status.code(), Some(2), "an empty region is a usage error");
 }
+
+/// The grove with its sun moved, written where its relative paths still resolve.
+fn grove_with_sun(name: &str, elevation_deg: f64) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("scenarios/grove.ron")).unwrap().replace(
+        "sun: Keyframes([(t: 0.0, azimuth_deg: 210.0, elevation_deg: 40.0)]),",
+        &format!("sun: Keyframes([(t: 0.0, azimuth_deg: 210.0, elevation_deg: {elevation_deg:.1})]),"),
+    );
+    assert!(text.contains(&format!("elevation_deg: {elevation_deg:.1}")));
+    let path = root().join("scenarios").join(format!(".{name}.ron"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn the_shadow_pass_runs_only_while_the_sun_is_up() {
+    for (name, elevation, shadow) in [("sun-up", 40.0, true), ("sun-down", -8.0, false)] {
+        let scenario = grove_with_sun(name, elevation);
+        let out = tmp(name);
+        let o = Command::new(env!("CARGO_BIN_EXE_sylva"))
+            .args(["fly", scenario.to_str().unwrap(), "--frames", "1", "--size", "128x72", "--no-png", "--cache"])
+            .arg(tmp("grove-cache"))
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        std::fs::remove_file(&scenario).ok();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let budget: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("budget.json")).unwrap()).unwrap();
+        let passes = budget["frames"][0]["passes_ms"].as_object().unwrap();
+        assert_eq!(passes.contains_key("shadow"), shadow, "{name}: {passes:?}");
+        assert!(passes.contains_key("forest") && passes.contains_key("terrain"));
+    }
+}

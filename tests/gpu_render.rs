@@ -241,3 +241,48 @@ fn a_small_scattered_forest_matches_its_reference() {
     assert!(drawn > 300, "{drawn} trees drawn");
     assert_matches_reference("small_forest_256x144", &target.read_image(&ctx.device), 0.5);
 }
+
+#[test]
+fn trees_cast_shadows_on_the_terrain_away_from_the_sun() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/grove.ron");
+    let mut scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
+    // One 16 m spruce; the sun due south at 45°: its shadow lies north of it, on the ground.
+    scene.trees.truncate(1);
+    let tree = scene.trees[0].base;
+    scene.sun = sun_at(180.0, 45.0);
+    let ctx = gpu();
+    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
+    let lightfields: Vec<_> = scene
+        .species
+        .iter()
+        .map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, scene.bake, Some(&cache)).0)
+        .collect();
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields, COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, SIZE);
+    // Looking straight down from 120 m, heading north: north is up in the image.
+    let camera = CameraPose { position: tree + DVec3::new(0.0, 0.0, 120.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    renderer.render(&ctx.queue, &mut encoder, &scene, &input(camera, SunPosition { azimuth_deg: 180.0, elevation_deg: 45.0 }), &target.targets(), None);
+    target.copy_to_readback(&mut encoder);
+    ctx.queue.submit([encoder.finish()]);
+    let img = target.read_image(&ctx.device);
+    // Ground patches 9 m north and south of the trunk, outside the crown (about 3 m across)
+    // and, to the north, inside the 16 m shadow (the view spans ~125 m over 144 px).
+    let m_per_px = 2.0 * 120.0 * (55f64.to_radians() / 2.0).tan() / f64::from(SIZE.1);
+    let offset = (9.0 / m_per_px) as u32;
+    let patch = |cy: u32| {
+        let (cx, r) = (SIZE.0 / 2, 1);
+        let mut sum = 0.0;
+        for y in cy - r..=cy + r {
+            for x in cx - r..=cx + r {
+                sum += f64::from(img.get_pixel(x, y)[1]);
+            }
+        }
+        sum / f64::from((2 * r + 1) * (2 * r + 1))
+    };
+    let (north, south) = (patch(SIZE.1 / 2 - offset), patch(SIZE.1 / 2 + offset));
+    if north >= 0.8 * south {
+        img.save(out_dir().join("tree-shadow-actual.png")).unwrap();
+    }
+    assert!(north < 0.8 * south, "shadowed ground north of the tree ({north:.0}) against sunlit ground south ({south:.0})");
+}

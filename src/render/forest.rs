@@ -107,6 +107,8 @@ pub struct ForestPass {
     species_layout: wgpu::BindGroupLayout,
     format: wgpu::TextureFormat,
     pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
+    /// Depth-only pipelines into the sun's shadow map, by mode.
+    shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
     species: Vec<SpeciesGpu>,
     mode: TreeMode,
     far_mode: TreeMode,
@@ -173,6 +175,7 @@ impl ForestPass {
             species_layout,
             format,
             pipelines: HashMap::new(),
+            shadow_pipelines: HashMap::new(),
             species,
             mode: scene.render.trees,
             far_mode: scene.render.impostor.far_mode,
@@ -196,14 +199,19 @@ impl ForestPass {
         }
         for key in wanted {
             if !self.pipelines.contains_key(&key) {
-                let pipeline = self.pipeline(device, key.0, key.1);
+                let pipeline = self.pipeline(device, key.0, key.1, false);
                 self.pipelines.insert(key, pipeline);
             }
+        }
+        if !self.shadow_pipelines.contains_key(&mode) {
+            let pipeline = self.pipeline(device, mode, Role::All, true);
+            self.shadow_pipelines.insert(mode, pipeline);
         }
     }
 
 
-    fn pipeline(&self, device: &wgpu::Device, mode: TreeMode, role: Role) -> wgpu::RenderPipeline {
+    /// `shadow`: the depth-only variant drawn from the sun into the shadow map.
+    fn pipeline(&self, device: &wgpu::Device, mode: TreeMode, role: Role, shadow: bool) -> wgpu::RenderPipeline {
         let geometry = mode == TreeMode::Geometry;
         let name = if geometry { "tree_mesh" } else { "impostor" };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -226,7 +234,18 @@ impl ForestPass {
         ];
         let options = wgpu::PipelineCompilationOptions { constants: if geometry { &[] } else { &mode_constant }, ..Default::default() };
         let vertex_buffers = if geometry { vec![Some(vertex_layout()), Some(instance_layout())] } else { vec![Some(instance_layout())] };
-        let (vs, fs) = if geometry { ("vs_scene", "fs_scene") } else { ("vs_main", "fs_main") };
+        let (vs, fs) = match (geometry, shadow) {
+            (true, false) => ("vs_scene", "fs_scene"),
+            (true, true) => ("vs_scene", "fs_shadow_mesh"),
+            (false, false) => ("vs_main", "fs_main"),
+            (false, true) => ("vs_main", "fs_shadow"),
+        };
+        let targets: &[Option<wgpu::ColorTargetState>] = if shadow { &[] } else { &[Some(self.format.into())] };
+        let (depth_format, depth_compare) = if shadow {
+            (super::shadow::SHADOW_FORMAT, wgpu::CompareFunction::Less)
+        } else {
+            (DEPTH_FORMAT, wgpu::CompareFunction::Greater)
+        };
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some(mode.name()),
             layout: Some(&layout),
@@ -234,14 +253,14 @@ impl ForestPass {
             // Impostors draw the far faces of their proxy cube, so the eye may be inside it.
             primitive: wgpu::PrimitiveState { cull_mode: if geometry { None } else { Some(wgpu::Face::Front) }, ..Default::default() },
             depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
+                format: depth_format,
                 depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Greater),
+                depth_compare: Some(depth_compare),
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
             multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some(fs), compilation_options: options, targets: &[Some(self.format.into())] }),
+            fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some(fs), compilation_options: options, targets }),
             multiview_mask: None,
             cache: None,
         })
@@ -347,6 +366,38 @@ impl ForestPass {
             for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(far) {
                 if list.count > 0 {
                     pass.set_pipeline(&self.pipelines[&key]);
+                    pass.set_vertex_buffer(0, list.buffer.slice(..));
+                    pass.draw(0..36, 0..list.count);
+                }
+            }
+        }
+    }
+
+    /// Draws this frame's trees into the shadow pass (`frame_bind_group` holds the sun's view),
+    /// every tree in the main mode: shadows do not crossfade.
+    pub fn draw_shadow(&self, pass: &mut wgpu::RenderPass<'_>, frame_bind_group: &wgpu::BindGroup) {
+        let Some(pipeline) = self.shadow_pipelines.get(&self.mode) else {
+            return;
+        };
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, frame_bind_group, &[]);
+        for s in &self.species {
+            let Some((textures, _)) = &s.lightfield else {
+                continue;
+            };
+            pass.set_bind_group(2, &textures.bind_group, &[]);
+            pass.set_bind_group(3, &s.uniform_group, &[]);
+            for list in [&s.near, &s.far].into_iter().take(if s.crossfade { 2 } else { 1 }) {
+                if list.count == 0 {
+                    continue;
+                }
+                if self.mode == TreeMode::Geometry {
+                    pass.set_bind_group(1, &s.model.bind_group, &[]);
+                    pass.set_vertex_buffer(0, s.model.vertices.slice(..));
+                    pass.set_vertex_buffer(1, list.buffer.slice(..));
+                    pass.set_index_buffer(s.model.indices.slice(..), wgpu::IndexFormat::Uint32);
+                    pass.draw_indexed(0..s.model.index_count, 0, 0..list.count);
+                } else {
                     pass.set_vertex_buffer(0, list.buffer.slice(..));
                     pass.draw(0..36, 0..list.count);
                 }

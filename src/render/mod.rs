@@ -6,6 +6,7 @@
 
 mod forest;
 mod shaders;
+mod shadow;
 mod sky;
 mod terrain;
 mod uniforms;
@@ -114,6 +115,9 @@ pub struct Renderer {
     device: wgpu::Device,
     frame_buffer: wgpu::Buffer,
     frame_bind_group: wgpu::BindGroup,
+    shadow_map: shadow::ShadowMap,
+    shadow_frame_buffer: wgpu::Buffer,
+    shadow_frame_bind_group: wgpu::BindGroup,
     sky: sky::SkyPass,
     terrain: terrain::TerrainPass,
     forest: Option<forest::ForestPass>,
@@ -138,16 +142,34 @@ impl Renderer {
     ) -> Self {
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("frame"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
                 },
-                count: None,
-            }],
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+            ],
         });
         let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("frame uniforms"),
@@ -155,11 +177,27 @@ impl Renderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("frame"),
-            layout: &frame_layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() }],
+        let shadow_map = shadow::ShadowMap::new(device, queue);
+        let shadow_frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("shadow frame uniforms"),
+            size: std::mem::size_of::<FrameUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
         });
+        let frame_group = |label, buffer: &wgpu::Buffer, map: &wgpu::TextureView| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(label),
+                layout: &frame_layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(map) },
+                    wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&shadow_map.sampler) },
+                ],
+            })
+        };
+        let frame_bind_group = frame_group("frame", &frame_buffer, &shadow_map.view);
+        // The shadow pass draws into the map, so its frame binds the blank one.
+        let shadow_frame_bind_group = frame_group("shadow frame", &shadow_frame_buffer, &shadow_map.blank);
         let sky = sky::SkyPass::new(device, &frame_layout, color_format);
         let terrain = terrain::TerrainPass::new(
             device,
@@ -174,7 +212,7 @@ impl Renderer {
             .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields));
         let plan = Self::plan_for(scene, lightfields.len());
         tracing::info!("{plan}");
-        Renderer { device: device.clone(), frame_buffer, frame_bind_group, sky, terrain, forest, tiles: Default::default(), settings: scene.render.clone(), plan }
+        Renderer { device: device.clone(), frame_buffer, frame_bind_group, shadow_map, shadow_frame_buffer, shadow_frame_bind_group, sky, terrain, forest, tiles: Default::default(), settings: scene.render.clone(), plan }
     }
 
     /// Switches how trees are drawn (building that mode's pipeline the first time).
@@ -189,7 +227,13 @@ impl Renderer {
         let hm = &scene.terrain.heightmap;
         let chunks = &scene.terrain.chunks;
         let mut passes = vec!["sky", "terrain"];
-        let mut omitted = vec!["no shadow pass: tree shadows are not drawn yet".to_owned()];
+        let mut omitted = Vec::new();
+        if scene.draws_trees() {
+            passes.insert(0, "shadow");
+            omitted.push("shadow pass only in frames with the sun above the horizon".to_owned());
+        } else {
+            omitted.push("no shadow pass: nothing casts shadows without trees".to_owned());
+        }
         let streams = scene.streams_forest();
         if !scene.draws_trees() {
             omitted.push("no forest pass: the scenario draws no trees".into());
@@ -243,13 +287,38 @@ impl Renderer {
         targets: &RenderTargets<'_>,
         mut timer: Option<&mut GpuTimer>,
     ) -> FrameStats {
-        self.write_frame_uniforms(queue, input, targets.size);
+        // Shadows need trees to cast them and a sun to cast them with: otherwise no shadow pass.
+        let shadows = scene.draws_trees() && crate::lighting::lighting(&input.sun).sun_irradiance.max_element() > 0.0;
+        self.write_frame_uniforms(queue, scene, input, targets.size, shadows);
         let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, targets.size);
+        let trees_drawn = self.prepare_forest(queue, scene, input, targets.size);
+        if shadows {
+            let writes = timer.as_deref_mut().map(|t| t.pass("shadow"));
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.shadow_map.view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: writes,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            self.terrain.draw_shadow(&mut pass, &self.shadow_frame_bind_group);
+            if let Some(forest) = &self.forest {
+                forest.draw_shadow(&mut pass, &self.shadow_frame_bind_group);
+            }
+        }
         let sky_writes = timer.as_deref_mut().map(|t| t.pass("sky"));
         self.sky.record(encoder, targets.color, &self.frame_bind_group, sky_writes);
         let terrain_writes = timer.as_deref_mut().map(|t| t.pass("terrain"));
         self.terrain.record(encoder, targets.color, targets.depth, &self.frame_bind_group, terrain_writes);
-        let trees_drawn = self.record_forest(queue, encoder, scene, input, targets, timer);
+        if let Some(forest) = &self.forest {
+            let writes = timer.as_deref_mut().map(|t| t.pass("forest"));
+            forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, writes);
+        }
         FrameStats { terrain, trees_drawn }
     }
 
@@ -265,24 +334,38 @@ impl Renderer {
         targets: &RenderTargets<'_>,
         timer: Option<&mut GpuTimer>,
     ) -> u64 {
-        self.write_frame_uniforms(queue, input, targets.size);
-        self.record_forest(queue, encoder, scene, input, targets, timer)
+        // The trees alone carry no shadows: nothing else is drawn to cast them.
+        self.write_frame_uniforms(queue, scene, input, targets.size, false);
+        let drawn = self.prepare_forest(queue, scene, input, targets.size);
+        if let Some(forest) = &self.forest {
+            let writes = timer.map(|t| t.pass("forest"));
+            forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, writes);
+        }
+        drawn
     }
 
-    fn write_frame_uniforms(&self, queue: &wgpu::Queue, input: &FrameInput, size: (u32, u32)) {
-        let uniforms = FrameUniforms::new(input, &self.settings, size);
+    /// Writes the frame's uniforms, and with `shadows` the sun's view for the shadow pass.
+    fn write_frame_uniforms(&self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), shadows: bool) {
+        let mut uniforms = FrameUniforms::new(input, &self.settings, size);
+        if shadows {
+            // The map spans the streamed forest (or 400 m) each side of the camera.
+            let reach = if scene.streams_forest() { self.settings.forest_distance_m } else { 400.0 };
+            let extent = 2.0 * reach.clamp(100.0, 3_000.0);
+            let depth = extent + 2_000.0;
+            let view_proj = shadow::shadow_view_proj(input, extent, depth);
+            // Three texels of slope bias (the 3×3 filter reaches a texel out), in depth units.
+            let texel = extent / f64::from(shadow::SHADOW_SIZE);
+            let mut sun_view = uniforms;
+            sun_view.view_proj = view_proj.as_mat4().to_cols_array_2d();
+            queue.write_buffer(&self.shadow_frame_buffer, 0, bytemuck::bytes_of(&sun_view));
+            uniforms.shadow_view_proj = sun_view.view_proj;
+            uniforms.shadow = [1.0, (3.0 * texel / (2.0 * depth)) as f32, 1.0 / shadow::SHADOW_SIZE as f32, 0.0];
+        }
         queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
     }
 
-    fn record_forest(
-        &mut self,
-        queue: &wgpu::Queue,
-        encoder: &mut wgpu::CommandEncoder,
-        scene: &Scene,
-        input: &FrameInput,
-        targets: &RenderTargets<'_>,
-        mut timer: Option<&mut GpuTimer>,
-    ) -> u64 {
+    /// Streams the forest's tiles and uploads this frame's visible trees; returns their number.
+    fn prepare_forest(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32)) -> u64 {
         let Some(forest) = &mut self.forest else {
             return 0;
         };
@@ -290,14 +373,11 @@ impl Renderer {
         const TILES_PER_FRAME: usize = 64;
         let eye = input.camera.position.truncate();
         self.tiles.update(&scene.forest, &scene.terrain.heightmap, eye, self.settings.forest_distance_m, TILES_PER_FRAME);
-        let aspect = f64::from(targets.size.0) / f64::from(targets.size.1);
+        let aspect = f64::from(size.0) / f64::from(size.1);
         let far = self.settings.draw_distance_m;
         let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
-        let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(targets.size.1);
+        let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(size.1);
         let trees = scene.trees.iter().chain(self.tiles.trees());
-        let drawn = forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle);
-        let writes = timer.as_deref_mut().map(|t| t.pass("forest"));
-        forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, writes);
-        drawn
+        forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle)
     }
 }

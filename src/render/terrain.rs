@@ -37,6 +37,8 @@ struct LodMesh {
 /// Terrain pipeline and GPU resources.
 pub struct TerrainPass {
     pipeline: wgpu::RenderPipeline,
+    /// Depth only, into the sun's shadow map.
+    shadow_pipeline: wgpu::RenderPipeline,
     bind_group: wgpu::BindGroup,
     lods: Vec<LodMesh>,
     instances: wgpu::Buffer,
@@ -158,16 +160,19 @@ impl TerrainPass {
             usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let pipeline = Self::pipeline(device, frame_layout, &layout, format);
-        TerrainPass { pipeline, bind_group, lods, instances, draws: Vec::new() }
+        let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format));
+        let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None);
+        TerrainPass { pipeline, shadow_pipeline, bind_group, lods, instances, draws: Vec::new() }
     }
 
     fn pipeline(
         device: &wgpu::Device,
         frame_layout: &wgpu::BindGroupLayout,
         terrain_layout: &wgpu::BindGroupLayout,
-        format: wgpu::TextureFormat,
+        format: Option<wgpu::TextureFormat>,
     ) -> wgpu::RenderPipeline {
+        // Without a colour format: the depth-only pipeline of the shadow map (depth 0 nearest
+        // the sun), instead of the reversed-Z view.
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("terrain"),
             source: wgpu::ShaderSource::Wgsl(shaders::source("terrain").into()),
@@ -178,6 +183,7 @@ impl TerrainPass {
             immediate_size: 0,
         });
         let template = [wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x3, offset: 0, shader_location: 0 }];
+        let color_targets = [format.map(wgpu::ColorTargetState::from)];
         let instance = wgpu::vertex_attr_array![1 => Float32x2, 2 => Uint32x2, 3 => Float32];
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("terrain"),
@@ -198,18 +204,18 @@ impl TerrainPass {
             // No culling: skirts are seen from either side.
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
+                format: if format.is_some() { DEPTH_FORMAT } else { super::shadow::SHADOW_FORMAT },
                 depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Greater),
+                depth_compare: Some(if format.is_some() { wgpu::CompareFunction::Greater } else { wgpu::CompareFunction::Less }),
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
             multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
+            fragment: format.is_some().then(|| wgpu::FragmentState {
                 module: &module,
                 entry_point: Some("fs_main"),
                 compilation_options: Default::default(),
-                targets: &[Some(format.into())],
+                targets: &color_targets,
             }),
             multiview_mask: None,
             cache: None,
@@ -272,6 +278,20 @@ impl TerrainPass {
         // Reversed Z: depth clears to 0, infinitely far.
         let mut pass = super::begin_scene_pass(encoder, "terrain", color, depth, wgpu::LoadOp::Clear(0.0), timestamp_writes);
         pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, frame_bind_group, &[]);
+        pass.set_bind_group(1, &self.bind_group, &[]);
+        pass.set_vertex_buffer(1, self.instances.slice(..));
+        for (lod, range) in &self.draws {
+            let mesh = &self.lods[*lod as usize];
+            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..mesh.index_count, 0, range.clone());
+        }
+    }
+
+    /// Draws the prepared chunks into the shadow pass (`frame_bind_group` holds the sun's view).
+    pub fn draw_shadow(&self, pass: &mut wgpu::RenderPass<'_>, frame_bind_group: &wgpu::BindGroup) {
+        pass.set_pipeline(&self.shadow_pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);
         pass.set_vertex_buffer(1, self.instances.slice(..));

@@ -26,6 +26,8 @@ pub struct FrameUniforms {
     pub haze_per_m: f32,
     pub sim_time_s: f32,
     pub tree_light: [f32; 4],
+    pub shadow_view_proj: [[f32; 4]; 4],
+    pub shadow: [f32; 4],
 }
 
 fn vec4(v: Vec3) -> [f32; 4] {
@@ -64,6 +66,8 @@ impl FrameUniforms {
             haze_per_m: (3.912 / settings.visibility_m) as f32,
             sim_time_s: input.sim_time_s as f32,
             tree_light: [settings.tree_light.tau as f32, settings.tree_light.hot_spot_a1 as f32, settings.tree_light.hot_spot_a2 as f32, 0.0],
+            shadow_view_proj: glam::Mat4::IDENTITY.to_cols_array_2d(),
+            shadow: [0.0; 4],
         }
     }
 }
