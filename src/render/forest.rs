@@ -114,6 +114,11 @@ pub struct ForestPass {
     far_mode: TreeMode,
 }
 
+/// Whether `far_mode` takes over distant trees drawn in `mode`.
+fn wanted_far(mode: TreeMode, far_mode: TreeMode) -> bool {
+    mode != TreeMode::Geometry && far_mode != mode && far_mode != TreeMode::Geometry
+}
+
 impl ForestPass {
     /// Uploads the scene's species (meshes, and the light fields given, one per species in
     /// order) and builds the pipeline of `mode`.
@@ -191,7 +196,7 @@ impl ForestPass {
         self.mode = mode;
         self.far_mode = far_mode;
         let mut wanted = vec![(mode, Role::All)];
-        if mode != TreeMode::Geometry && far_mode != mode && far_mode != TreeMode::Geometry {
+        if wanted_far(mode, far_mode) {
             wanted.extend([(mode, Role::Near), (far_mode, Role::Far)]);
         }
         if mode == TreeMode::Geometry || self.species.iter().any(|s| s.lightfield.is_none()) {
@@ -203,9 +208,12 @@ impl ForestPass {
                 self.pipelines.insert(key, pipeline);
             }
         }
-        if !self.shadow_pipelines.contains_key(&mode) {
-            let pipeline = self.pipeline(device, mode, Role::All, true);
-            self.shadow_pipelines.insert(mode, pipeline);
+        let far_shadow = if wanted_far(mode, far_mode) { Some(far_mode) } else { None };
+        for m in std::iter::once(mode).chain(far_shadow) {
+            if !self.shadow_pipelines.contains_key(&m) {
+                let pipeline = self.pipeline(device, m, Role::All, true);
+                self.shadow_pipelines.insert(m, pipeline);
+            }
         }
     }
 
@@ -373,13 +381,10 @@ impl ForestPass {
         }
     }
 
-    /// Draws this frame's trees into the shadow pass (`frame_bind_group` holds the sun's view),
-    /// every tree in the main mode: shadows do not crossfade.
+    /// Draws this frame's trees into the shadow pass (`frame_bind_group` holds the sun's view):
+    /// near trees in the main mode, distant ones in the far mode (shadows do not crossfade; a
+    /// tree in the band casts both, which is the same shadow twice).
     pub fn draw_shadow(&self, pass: &mut wgpu::RenderPass<'_>, frame_bind_group: &wgpu::BindGroup) {
-        let Some(pipeline) = self.shadow_pipelines.get(&self.mode) else {
-            return;
-        };
-        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         for s in &self.species {
             let Some((textures, _)) = &s.lightfield else {
@@ -387,10 +392,12 @@ impl ForestPass {
             };
             pass.set_bind_group(2, &textures.bind_group, &[]);
             pass.set_bind_group(3, &s.uniform_group, &[]);
-            for list in [&s.near, &s.far].into_iter().take(if s.crossfade { 2 } else { 1 }) {
-                if list.count == 0 {
+            let lists = [(&s.near, self.mode), (&s.far, self.far_mode)];
+            for (list, mode) in lists.into_iter().take(if s.crossfade { 2 } else { 1 }) {
+                let Some(pipeline) = self.shadow_pipelines.get(&mode).filter(|_| list.count > 0) else {
                     continue;
-                }
+                };
+                pass.set_pipeline(pipeline);
                 if self.mode == TreeMode::Geometry {
                     pass.set_bind_group(1, &s.model.bind_group, &[]);
                     pass.set_vertex_buffer(0, s.model.vertices.slice(..));
