@@ -355,8 +355,7 @@ fn crossfade_discards(in: ProxyOut) -> bool {
         return false;
     }
     let fade = clamp((length(in.centre) - species.lod.x) / max(species.lod.y - species.lod.x, 1e-3), 0.0, 1.0);
-    // Interleaved gradient noise (Jimenez 2014): a stable threshold per pixel.
-    let noise = fract(52.9829189 * fract(dot(in.position.xy, vec2<f32>(0.06711056, 0.00583715))));
+    let noise = dither(in.position.xy);
     if (ROLE == 1u) {
         return noise < fade;
     }
@@ -405,7 +404,7 @@ fn trace(towards_viewer: vec3<f32>) -> Hit {
 
 @fragment
 fn fs_main(in: ProxyOut) -> ImpostorOut {
-    if (crossfade_discards(in)) {
+    if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
         discard;
     }
     // Eye and ray in the tree's local frame (bounding sphere = unit sphere).

@@ -22,7 +22,8 @@ struct Species {
     counts: vec4<u32>,
     // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: unused.
     params: vec4<f32>,
-    // x, y: distances (metres) where the crossfade to the far mode starts and ends.
+    // x, y: distances (metres) where the crossfade to the far mode starts and ends;
+    // z, w: where the scattered forest starts and ends fading out (w = 0: no fade).
     lod: vec4<f32>,
 };
 @group(3) @binding(0) var<uniform> species: Species;
@@ -41,6 +42,21 @@ fn mip_level(centre: vec3<f32>, radius: f32) -> f32 {
     let texels_per_unit = f32(species.counts.w) * 0.5;
     let local_per_pixel = species.params.z * length(centre) / radius;
     return max(log2(max(local_per_pixel * texels_per_unit, 1e-6)), 0.0);
+}
+
+// Interleaved gradient noise (Jimenez 2014): a stable dither threshold per pixel.
+fn dither(pixel: vec2<f32>) -> f32 {
+    return fract(52.9829189 * fract(dot(pixel, vec2<f32>(0.06711056, 0.00583715))));
+}
+
+// Whether a pixel of a tree at `distance` metres is dithered away as the forest fades out
+// towards its edge, so the streamed forest ends softly instead of along a line.
+fn faded_out(pixel: vec2<f32>, distance: f32) -> bool {
+    if (species.lod.w <= 0.0) {
+        return false;
+    }
+    let fade = clamp((distance - species.lod.z) / max(species.lod.w - species.lod.z, 1e-3), 0.0, 1.0);
+    return dither(pixel) < fade;
 }
 
 // Texture coordinates of local point p in view `view`.

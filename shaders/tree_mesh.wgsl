@@ -121,6 +121,9 @@ fn vs_scene(v: ModelIn, inst: TreeInstanceIn) -> ModelOut {
 
 @fragment
 fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
+    if (faded_out(in.position.xy, length(in.rel_pos))) {
+        discard;
+    }
     var albedo: vec3<f32>;
     if (!model_albedo(in, &albedo)) {
         discard;

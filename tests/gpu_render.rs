@@ -24,15 +24,25 @@ fn gpu() -> &'static GpuContext {
     CTX.get_or_init(|| sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)"))
 }
 
+/// The scene's light fields, cooked through a cache shared by the tests.
+fn lightfields(scene: &Scene) -> Vec<sylva::lightfield::LightFieldBake> {
+    let ctx = gpu();
+    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
+    scene.species.iter().map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, scene.bake, Some(&cache)).0).collect()
+}
+
+/// Renders `input`; a streamed forest gets three frames to bring in its tiles (64 a frame).
 fn render(scene: &Scene, input: &FrameInput) -> image::RgbaImage {
     let ctx = gpu();
-    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, &[], COLOR_FORMAT);
+    let lightfields = if scene.draws_trees() { lightfields(scene) } else { Vec::new() };
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, &lightfields, COLOR_FORMAT);
     let target = HeadlessTarget::new(&ctx.device, SIZE);
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    let stats = renderer.render(&ctx.queue, &mut encoder, scene, input, &target.targets(), None);
-    target.copy_to_readback(&mut encoder);
-    ctx.queue.submit([encoder.finish()]);
-    let _ = stats;
+    for _ in 0..if scene.streams_forest() { 3 } else { 1 } {
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        renderer.render(&ctx.queue, &mut encoder, scene, input, &target.targets(), None);
+        target.copy_to_readback(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+    }
     target.read_image(&ctx.device)
 }
 
@@ -150,7 +160,10 @@ fn flat_ground_under_a_known_sun_has_the_known_colour() {
 
 #[test]
 fn a_flight_100_km_from_the_origin_renders_as_cleanly_as_at_the_origin() {
-    let scene = demo_scene();
+    // Terrain only: the scattered forest is anchored to the world, so moving the terrain
+    // 100 km would grow other trees on it.
+    let mut scene = demo_scene();
+    scene.forest.clear();
     let near = render(&scene, &scene.frame_input(0));
     let offset = DVec2::new(100_000.0, -100_000.0);
     let mut far_scene = scene.clone();
@@ -222,13 +235,7 @@ fn a_small_scattered_forest_matches_its_reference() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/small_forest.ron");
     let scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
     let ctx = gpu();
-    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
-    let lightfields: Vec<_> = scene
-        .species
-        .iter()
-        .map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, scene.bake, Some(&cache)).0)
-        .collect();
-    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields, COLOR_FORMAT);
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields(&scene), COLOR_FORMAT);
     let target = HeadlessTarget::new(&ctx.device, SIZE);
     let mut drawn = 0;
     // The 3×3 tiles of this terrain stream in within the first frame's budget.
@@ -251,13 +258,7 @@ fn trees_cast_shadows_on_the_terrain_away_from_the_sun() {
     let tree = scene.trees[0].base;
     scene.sun = sun_at(180.0, 45.0);
     let ctx = gpu();
-    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
-    let lightfields: Vec<_> = scene
-        .species
-        .iter()
-        .map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, scene.bake, Some(&cache)).0)
-        .collect();
-    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields, COLOR_FORMAT);
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields(&scene), COLOR_FORMAT);
     let target = HeadlessTarget::new(&ctx.device, SIZE);
     // Looking straight down from 120 m, heading north: north is up in the image.
     let camera = CameraPose { position: tree + DVec3::new(0.0, 0.0, 120.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };

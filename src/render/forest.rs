@@ -287,6 +287,7 @@ impl ForestPass {
         draw_distance: f64,
         params: &ImpostorParams,
         pixel_angle: f64,
+        forest_fade: (f64, f64),
     ) -> u64 {
         let eye = input.camera.position;
         // The crossfade band: the near mode fades out and the far mode in over its last fifth.
@@ -332,7 +333,7 @@ impl ForestPass {
                     sphere: [b.center.x, b.center.y, b.center.z, b.radius],
                     counts: [bake.settings.layout.n, params.max_iterations, params.ray_steps, bake.settings.resolution],
                     params: [params.tolerance as f32, params.hybrid_threshold as f32, pixel_angle as f32, 0.0],
-                    lod: [fade_start as f32, fade_end as f32, 0.0, 0.0],
+                    lod: [fade_start as f32, fade_end as f32, forest_fade.0 as f32, forest_fade.1 as f32],
                 };
                 queue.write_buffer(&s.uniforms, 0, bytemuck::bytes_of(&u));
             }

@@ -378,6 +378,9 @@ impl Renderer {
         let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
         let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(size.1);
         let trees = scene.trees.iter().chain(self.tiles.trees());
-        forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle)
+        // The streamed forest fades out by dithering over the last fifth of its distance.
+        let fd = self.settings.forest_distance_m;
+        let fade = if scene.streams_forest() { (0.8 * fd, fd) } else { (0.0, 0.0) };
+        forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle, fade)
     }
 }
