@@ -147,7 +147,7 @@ fn fly_writes_60_changing_frames_and_a_budget_and_repeats_exactly() {
         let t = f["sim_time_s"].as_f64().unwrap();
         assert!((t - k as f64 * dt).abs() < 1e-12, "frame {k} is at k·dt, not {t}");
     }
-    for key in ["frames", "mean_ms", "p50_ms", "p95_ms", "p99_ms", "max_ms", "over_budget_frames", "peak_memory_mib"] {
+    for key in ["frames", "mean_ms", "p50_ms", "p95_ms", "p99_ms", "max_ms", "over_budget_frames", "peak_memory_mib", "trees_drawn_mean", "trees_drawn_max"] {
         assert!(budget["summary"].get(key).is_some(), "summary lacks {key}");
     }
     assert_eq!(budget["size"], serde_json::json!([256, 144]));

@@ -73,6 +73,10 @@ pub struct Summary {
     pub over_budget_frames: usize,
     /// Peak resident memory of the process so far, MiB (Linux: VmHWM); `null` elsewhere.
     pub peak_memory_mib: Option<f64>,
+    /// Mean trees drawn per frame.
+    pub trees_drawn_mean: f64,
+    /// Most trees drawn in a frame.
+    pub trees_drawn_max: u64,
 }
 
 /// The process's peak resident set size in MiB, from /proc/self/status (Linux only).
@@ -107,6 +111,8 @@ impl Summary {
             max_ms: wall.last().copied().unwrap_or(0.0),
             over_budget_frames: frames.iter().filter(|f| f.over_budget).count(),
             peak_memory_mib: peak_memory_mib(),
+            trees_drawn_mean: frames.iter().map(|f| f.trees_drawn as f64).sum::<f64>() / frames.len().max(1) as f64,
+            trees_drawn_max: frames.iter().map(|f| f.trees_drawn).max().unwrap_or(0),
         }
     }
 }
@@ -138,7 +144,7 @@ impl BudgetReport {
         let s = &self.summary;
         let mean_gpu = self.frames.iter().map(|f| f.gpu_ms).sum::<f64>() / self.frames.len().max(1) as f64;
         format!(
-            "budget {b:.2} ms ({fps:.0} fps) on {a} ({be}), {w}×{h}: {n} frames, frame time p50 {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms, mean GPU {gpu:.2} ms; {o} of {n} frames over budget; peak memory {mem}",
+            "budget {b:.2} ms ({fps:.0} fps) on {a} ({be}), {w}×{h}: {n} frames, frame time p50 {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms, mean GPU {gpu:.2} ms; {o} of {n} frames over budget; trees drawn {tm:.0} a frame (at most {tx}); peak memory {mem}",
             b = self.budget_ms,
             fps = 1000.0 / self.budget_ms,
             a = self.adapter.name,
@@ -152,6 +158,8 @@ impl BudgetReport {
             max = s.max_ms,
             gpu = mean_gpu,
             o = s.over_budget_frames,
+            tm = s.trees_drawn_mean,
+            tx = s.trees_drawn_max,
             mem = s.peak_memory_mib.map_or_else(|| "unknown".to_owned(), |m| format!("{m:.0} MiB")),
         )
     }

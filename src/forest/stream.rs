@@ -119,6 +119,10 @@ mod tests {
         }
         let mut fast = TileCache::default();
         fast.update(&layers, &hm, eye, 800.0, usize::MAX);
+        // The streamed trees are exactly those `sylva scatter` exports for the same ground.
+        let exported = super::super::scatter::trees_in_region(&layers, &hm, DVec2::ZERO, DVec2::splat(20_000.0));
+        let exported: std::collections::HashSet<_> = exported.iter().map(|t| (t.base.x.to_bits(), t.base.y.to_bits())).collect();
+        assert!(fast.trees().all(|t| exported.contains(&(t.base.x.to_bits(), t.base.y.to_bits()))));
         assert!(updates > 5, "{updates} updates of at most 3 tiles");
         let key = |t: &Tree| (t.base.x.to_bits(), t.base.y.to_bits());
         let (mut a, mut b): (Vec<_>, Vec<_>) = (slow.trees().map(key).collect(), fast.trees().map(key).collect());
