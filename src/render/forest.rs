@@ -99,6 +99,23 @@ struct SpeciesGpu {
     crossfade: bool,
 }
 
+impl SpeciesGpu {
+    /// Draws `list`'s instances with the bound pipeline: as the mesh (`mesh`), or as the 36
+    /// vertices of each impostor's proxy cube.
+    fn draw_list(&self, pass: &mut wgpu::RenderPass<'_>, list: &InstanceList, mesh: bool) {
+        if mesh {
+            pass.set_bind_group(1, &self.model.bind_group, &[]);
+            pass.set_vertex_buffer(0, self.model.vertices.slice(..));
+            pass.set_vertex_buffer(1, list.buffer.slice(..));
+            pass.set_index_buffer(self.model.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..self.model.index_count, 0, 0..list.count);
+        } else {
+            pass.set_vertex_buffer(0, list.buffer.slice(..));
+            pass.draw(0..36, 0..list.count);
+        }
+    }
+}
+
 /// Forest pipelines and per-species resources.
 pub struct ForestPass {
     frame_layout: wgpu::BindGroupLayout,
@@ -362,11 +379,7 @@ impl ForestPass {
             if self.mode == TreeMode::Geometry {
                 if s.near.count > 0 {
                     pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
-                    pass.set_bind_group(1, &s.model.bind_group, &[]);
-                    pass.set_vertex_buffer(0, s.model.vertices.slice(..));
-                    pass.set_vertex_buffer(1, s.near.buffer.slice(..));
-                    pass.set_index_buffer(s.model.indices.slice(..), wgpu::IndexFormat::Uint32);
-                    pass.draw_indexed(0..s.model.index_count, 0, 0..s.near.count);
+                    s.draw_list(&mut pass, &s.near, true);
                 }
                 continue;
             }
@@ -375,8 +388,7 @@ impl ForestPass {
             for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(far) {
                 if list.count > 0 {
                     pass.set_pipeline(&self.pipelines[&key]);
-                    pass.set_vertex_buffer(0, list.buffer.slice(..));
-                    pass.draw(0..36, 0..list.count);
+                    s.draw_list(&mut pass, list, false);
                 }
             }
         }
@@ -399,16 +411,7 @@ impl ForestPass {
                     continue;
                 };
                 pass.set_pipeline(pipeline);
-                if self.mode == TreeMode::Geometry {
-                    pass.set_bind_group(1, &s.model.bind_group, &[]);
-                    pass.set_vertex_buffer(0, s.model.vertices.slice(..));
-                    pass.set_vertex_buffer(1, list.buffer.slice(..));
-                    pass.set_index_buffer(s.model.indices.slice(..), wgpu::IndexFormat::Uint32);
-                    pass.draw_indexed(0..s.model.index_count, 0, 0..list.count);
-                } else {
-                    pass.set_vertex_buffer(0, list.buffer.slice(..));
-                    pass.draw(0..36, 0..list.count);
-                }
+                s.draw_list(pass, list, self.mode == TreeMode::Geometry);
             }
         }
     }

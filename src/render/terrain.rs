@@ -277,21 +277,17 @@ impl TerrainPass {
     ) {
         // Reversed Z: depth clears to 0, infinitely far.
         let mut pass = super::begin_scene_pass(encoder, "terrain", color, depth, wgpu::LoadOp::Clear(0.0), timestamp_writes);
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, frame_bind_group, &[]);
-        pass.set_bind_group(1, &self.bind_group, &[]);
-        pass.set_vertex_buffer(1, self.instances.slice(..));
-        for (lod, range) in &self.draws {
-            let mesh = &self.lods[*lod as usize];
-            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..mesh.index_count, 0, range.clone());
-        }
+        self.draw_chunks(&mut pass, &self.pipeline, frame_bind_group);
     }
 
     /// Draws the prepared chunks into the shadow pass (`frame_bind_group` holds the sun's view).
     pub fn draw_shadow(&self, pass: &mut wgpu::RenderPass<'_>, frame_bind_group: &wgpu::BindGroup) {
-        pass.set_pipeline(&self.shadow_pipeline);
+        self.draw_chunks(pass, &self.shadow_pipeline, frame_bind_group);
+    }
+
+    /// The prepared chunks, one instanced draw per level of detail.
+    fn draw_chunks(&self, pass: &mut wgpu::RenderPass<'_>, pipeline: &wgpu::RenderPipeline, frame_bind_group: &wgpu::BindGroup) {
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);
         pass.set_vertex_buffer(1, self.instances.slice(..));
