@@ -21,23 +21,34 @@ struct Frame {
     sim_time_s: f32,
     // Tree lighting: x τ (extinction per tree height), y hot spot a1, z hot spot a2.
     tree_light: vec4<f32>,
-    // Camera-relative world -> the sun's shadow map (orthographic, depth 0 nearest the sun).
+    // Camera-relative world -> the sun's near and far shadow cascades (orthographic, depth 0
+    // nearest the sun).
     shadow_view_proj: mat4x4<f32>,
-    // x: 1 when the shadow map holds this frame's shadows, y: depth bias, z: 1 / map size.
+    shadow_far_view_proj: mat4x4<f32>,
+    // x: 1 when the maps hold this frame's shadows, y: near depth bias, z: 1 / map size,
+    // w: far depth bias.
     shadow: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
-@group(0) @binding(2) var shadow_map: texture_depth_2d;
+@group(0) @binding(2) var shadow_map: texture_depth_2d_array;
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 
 // The sun's visibility at camera-relative point `rel`: V of Fang et al. eq. 10, from the
-// shadow map with 3×3 percentage-closer filtering; 1 outside the map or without one.
+// near cascade where it reaches, else the far one, with 3×3 percentage-closer filtering; 1
+// outside both or without shadows.
 fn sun_visibility(rel: vec3<f32>) -> f32 {
     if (frame.shadow.x < 0.5) {
         return 1.0;
     }
-    let p = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
+    var p = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
+    var layer = 0;
+    var bias = frame.shadow.y;
+    if (any(abs(p.xy) > vec2<f32>(0.95))) {
+        p = frame.shadow_far_view_proj * vec4<f32>(rel, 1.0);
+        layer = 1;
+        bias = frame.shadow.w;
+    }
     let uv = vec2<f32>(p.x * 0.5 + 0.5, 0.5 - p.y * 0.5);
     if (any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0)) || p.z > 1.0) {
         return 1.0;
@@ -46,7 +57,7 @@ fn sun_visibility(rel: vec3<f32>) -> f32 {
     for (var dy = -1; dy <= 1; dy++) {
         for (var dx = -1; dx <= 1; dx++) {
             let offset = vec2<f32>(f32(dx), f32(dy)) * frame.shadow.z;
-            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + offset, p.z - frame.shadow.y);
+            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + offset, layer, p.z - bias);
         }
     }
     return lit / 9.0;

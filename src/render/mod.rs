@@ -116,8 +116,9 @@ pub struct Renderer {
     frame_buffer: wgpu::Buffer,
     frame_bind_group: wgpu::BindGroup,
     shadow_map: shadow::ShadowMap,
-    shadow_frame_buffer: wgpu::Buffer,
-    shadow_frame_bind_group: wgpu::BindGroup,
+    /// Per cascade: the frame as the sun sees it.
+    shadow_frame_buffers: [wgpu::Buffer; shadow::CASCADES],
+    shadow_frame_bind_groups: [wgpu::BindGroup; shadow::CASCADES],
     sky: sky::SkyPass,
     terrain: terrain::TerrainPass,
     forest: Option<forest::ForestPass>,
@@ -158,7 +159,7 @@ impl Renderer {
                     visibility: wgpu::ShaderStages::FRAGMENT,
                     ty: wgpu::BindingType::Texture {
                         sample_type: wgpu::TextureSampleType::Depth,
-                        view_dimension: wgpu::TextureViewDimension::D2,
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
                         multisampled: false,
                     },
                     count: None,
@@ -178,11 +179,13 @@ impl Renderer {
             mapped_at_creation: false,
         });
         let shadow_map = shadow::ShadowMap::new(device, queue);
-        let shadow_frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("shadow frame uniforms"),
-            size: std::mem::size_of::<FrameUniforms>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
+        let shadow_frame_buffers: [wgpu::Buffer; shadow::CASCADES] = std::array::from_fn(|_| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("shadow frame uniforms"),
+                size: std::mem::size_of::<FrameUniforms>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
         });
         let frame_group = |label, buffer: &wgpu::Buffer, map: &wgpu::TextureView| {
             device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -196,8 +199,9 @@ impl Renderer {
             })
         };
         let frame_bind_group = frame_group("frame", &frame_buffer, &shadow_map.view);
-        // The shadow pass draws into the map, so its frame binds the blank one.
-        let shadow_frame_bind_group = frame_group("shadow frame", &shadow_frame_buffer, &shadow_map.blank);
+        // The shadow passes draw into the maps, so their frames bind the blank ones.
+        let shadow_frame_bind_groups: [wgpu::BindGroup; shadow::CASCADES] =
+            std::array::from_fn(|k| frame_group("shadow frame", &shadow_frame_buffers[k], &shadow_map.blank));
         let sky = sky::SkyPass::new(device, &frame_layout, color_format);
         let terrain = terrain::TerrainPass::new(
             device,
@@ -212,7 +216,7 @@ impl Renderer {
             .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields));
         let plan = Self::plan_for(scene, lightfields.len());
         tracing::info!("{plan}");
-        Renderer { device: device.clone(), frame_buffer, frame_bind_group, shadow_map, shadow_frame_buffer, shadow_frame_bind_group, sky, terrain, forest, tiles: Default::default(), settings: scene.render.clone(), plan }
+        Renderer { device: device.clone(), frame_buffer, frame_bind_group, shadow_map, shadow_frame_buffers, shadow_frame_bind_groups, sky, terrain, forest, tiles: Default::default(), settings: scene.render.clone(), plan }
     }
 
     /// Switches how trees are drawn (building that mode's pipeline the first time).
@@ -293,22 +297,24 @@ impl Renderer {
         let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, targets.size);
         let trees_drawn = self.prepare_forest(queue, scene, input, targets.size);
         if shadows {
-            let writes = timer.as_deref_mut().map(|t| t.pass("shadow"));
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shadow"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.shadow_map.view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: writes,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            self.terrain.draw_shadow(&mut pass, &self.shadow_frame_bind_group);
-            if let Some(forest) = &self.forest {
-                forest.draw_shadow(&mut pass, &self.shadow_frame_bind_group);
+            for (k, name) in ["shadow", "shadow_far"].into_iter().enumerate() {
+                let writes = timer.as_deref_mut().map(|t| t.pass(name));
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some(name),
+                    color_attachments: &[],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &self.shadow_map.layers[k],
+                        depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: writes,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                self.terrain.draw_shadow(&mut pass, &self.shadow_frame_bind_groups[k]);
+                if let Some(forest) = &self.forest {
+                    forest.draw_shadow(&mut pass, &self.shadow_frame_bind_groups[k]);
+                }
             }
         }
         let sky_writes = timer.as_deref_mut().map(|t| t.pass("sky"));
@@ -348,18 +354,26 @@ impl Renderer {
     fn write_frame_uniforms(&self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), shadows: bool) {
         let mut uniforms = FrameUniforms::new(input, &self.settings, size);
         if shadows {
-            // The map spans the streamed forest (or 400 m) each side of the camera.
+            // The far cascade spans the streamed forest (or 400 m) each side of the camera, the
+            // near one 150 m, inside it.
             let reach = if scene.streams_forest() { self.settings.forest_distance_m } else { 400.0 };
-            let extent = 2.0 * reach.clamp(100.0, 3_000.0);
-            let depth = extent + 2_000.0;
-            let view_proj = shadow::shadow_view_proj(input, extent, depth);
-            // Three texels of slope bias (the 3×3 filter reaches a texel out), in depth units.
-            let texel = extent / f64::from(shadow::SHADOW_SIZE);
-            let mut sun_view = uniforms;
-            sun_view.view_proj = view_proj.as_mat4().to_cols_array_2d();
-            queue.write_buffer(&self.shadow_frame_buffer, 0, bytemuck::bytes_of(&sun_view));
-            uniforms.shadow_view_proj = sun_view.view_proj;
-            uniforms.shadow = [1.0, (3.0 * texel / (2.0 * depth)) as f32, 1.0 / shadow::SHADOW_SIZE as f32, 0.0];
+            let far = 2.0 * reach.clamp(100.0, 3_000.0);
+            let extents = [far.min(300.0), far];
+            let mut matrices = [[[0.0f32; 4]; 4]; shadow::CASCADES];
+            let mut biases = [0.0f32; shadow::CASCADES];
+            for (k, extent) in extents.into_iter().enumerate() {
+                let depth = far + 2_000.0;
+                let mut sun_view = uniforms;
+                sun_view.view_proj = shadow::shadow_view_proj(input, extent, depth).as_mat4().to_cols_array_2d();
+                queue.write_buffer(&self.shadow_frame_buffers[k], 0, bytemuck::bytes_of(&sun_view));
+                matrices[k] = sun_view.view_proj;
+                // Three texels of slope bias (the 3×3 filter reaches a texel out), in depth units.
+                let texel = extent / f64::from(shadow::SHADOW_SIZE);
+                biases[k] = (3.0 * texel / (2.0 * depth)) as f32;
+            }
+            uniforms.shadow_view_proj = matrices[0];
+            uniforms.shadow_far_view_proj = matrices[1];
+            uniforms.shadow = [1.0, biases[0], 1.0 / shadow::SHADOW_SIZE as f32, biases[1]];
         }
         queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
     }

@@ -13,12 +13,17 @@ pub const SHADOW_SIZE: u32 = 1024;
 /// Format of the shadow map (depth 0 nearest the sun).
 pub const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
-/// The shadow map, its sampler, and a 1×1 stand-in bound while the map is being drawn (or
-/// when there is no sun).
+/// Cascades: a fine map near the camera inside a coarse one spanning the forest.
+pub const CASCADES: usize = 2;
+
+/// The shadow maps (one array layer per cascade), their sampler, and a 1×1 stand-in bound
+/// while the maps are being drawn (or when there is no sun).
 pub struct ShadowMap {
-    /// The map's depth view (a render target of the shadow pass).
+    /// Each cascade's layer, a render target of its shadow pass.
+    pub layers: [wgpu::TextureView; CASCADES],
+    /// The array of cascades, as the shaders sample it.
     pub view: wgpu::TextureView,
-    /// A 1×1 map, cleared to "lit".
+    /// A 1×1 array, cleared to "lit".
     pub blank: wgpu::TextureView,
     /// Comparison sampler for percentage-closer filtering.
     pub sampler: wgpu::Sampler,
@@ -30,7 +35,7 @@ impl ShadowMap {
         let texture = |label, size| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
-                size: wgpu::Extent3d { width: size, height: size, depth_or_array_layers: 1 },
+                size: wgpu::Extent3d { width: size, height: size, depth_or_array_layers: CASCADES as u32 },
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
@@ -41,20 +46,30 @@ impl ShadowMap {
         };
         let map = texture("shadow map", SHADOW_SIZE);
         let blank = texture("no shadow", 1);
-        let blank_view = blank.create_view(&Default::default());
+        let layer = |t: &wgpu::Texture, k: u32| {
+            t.create_view(&wgpu::TextureViewDescriptor {
+                dimension: Some(wgpu::TextureViewDimension::D2),
+                base_array_layer: k,
+                array_layer_count: Some(1),
+                ..Default::default()
+            })
+        };
+        let array = |t: &wgpu::Texture| t.create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
         let mut encoder = device.create_command_encoder(&Default::default());
-        encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("clear blank shadow map"),
-            color_attachments: &[],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &blank_view,
-                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        for k in 0..CASCADES as u32 {
+            encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("clear blank shadow map"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &layer(&blank, k),
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+        }
         queue.submit([encoder.finish()]);
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shadow"),
@@ -63,7 +78,7 @@ impl ShadowMap {
             compare: Some(wgpu::CompareFunction::LessEqual),
             ..Default::default()
         });
-        ShadowMap { view: map.create_view(&Default::default()), blank: blank_view, sampler }
+        ShadowMap { layers: std::array::from_fn(|k| layer(&map, k as u32)), view: array(&map), blank: array(&blank), sampler }
     }
 }
 

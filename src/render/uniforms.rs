@@ -27,6 +27,7 @@ pub struct FrameUniforms {
     pub sim_time_s: f32,
     pub tree_light: [f32; 4],
     pub shadow_view_proj: [[f32; 4]; 4],
+    pub shadow_far_view_proj: [[f32; 4]; 4],
     pub shadow: [f32; 4],
 }
 
@@ -67,6 +68,7 @@ impl FrameUniforms {
             sim_time_s: input.sim_time_s as f32,
             tree_light: [settings.tree_light.tau as f32, settings.tree_light.hot_spot_a1 as f32, settings.tree_light.hot_spot_a2 as f32, 0.0],
             shadow_view_proj: glam::Mat4::IDENTITY.to_cols_array_2d(),
+            shadow_far_view_proj: glam::Mat4::IDENTITY.to_cols_array_2d(),
             shadow: [0.0; 4],
         }
     }
