@@ -11,6 +11,7 @@ pub mod gpu;
 pub mod forest;
 pub mod lighting;
 pub mod lightfield;
+pub mod reload;
 pub mod render;
 pub mod report;
 pub mod scenario;

@@ -77,6 +77,33 @@ enum Command {
         #[arg(long, value_parser = parse_region, allow_hyphen_values = true)]
         region: Option<(f64, f64, f64, f64)>,
     },
+    /// Watch a scenario headless: reload it whenever it or a file it references is saved, and
+    /// write DIR/preview.png after each successful reload.
+    Watch {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// Folder of preview.png [default: out/<scenario file stem>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Preview size WxH [default: the scenario's].
+        #[arg(long, value_parser = parse_size)]
+        size: Option<(u32, u32)>,
+        /// The flythrough frame the preview shows.
+        #[arg(long, default_value_t = 0)]
+        frame: u64,
+        /// How trees are drawn, as for `fly`.
+        #[arg(long, value_parser = TreeMode::parse)]
+        trees: Option<TreeMode>,
+        /// Stop after this many seconds [default: run until interrupted].
+        #[arg(long, value_parser = parse_seconds)]
+        exit_after: Option<f64>,
+        /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// GPU adapter, as for `fly`.
+        #[arg(long)]
+        adapter: Option<String>,
+    },
     /// Load and validate a scenario and print what it contains.
     Check {
         /// The scenario file (RON).
@@ -128,6 +155,14 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH such as 640x360, got {s:?}"))?;
     let side = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("{v:?} is not a pixel count: {e}"));
     scenario::check_image_size(side(w)?, side(h)?)
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{s:?} is not a number of seconds: {e}"))?;
+    if !(v.is_finite() && v > 0.0 && v <= 1e7) {
+        return Err(format!("must be a number of seconds in (0, 10000000], got {s}"));
+    }
+    Ok(v)
 }
 
 fn parse_region(s: &str) -> Result<(f64, f64, f64, f64), String> {
@@ -235,6 +270,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             std::fs::write(&csv, out).with_context(|| csv.display().to_string())?;
             println!("wrote {} trees in [{:.0}, {:.0}]..[{:.0}, {:.0}] to {}", trees.len(), lo.x, lo.y, hi.x, hi.y, csv.display());
         }
+        Command::Watch { scenario, out, size, frame, trees, exit_after, cache, adapter } => {
+            // Fail on a bad scenario before starting the GPU, with exit code 2.
+            scenario::load_file(&scenario)?;
+            let ctx = gpu::create_headless(adapter.as_deref())?;
+            println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
+            let stem = scenario.file_stem().map_or_else(|| "scenario".into(), |s| s.to_string_lossy().into_owned());
+            let opts = sylva::app::watch::WatchOptions {
+                out_dir: out.unwrap_or_else(|| Path::new("out").join(stem)),
+                size,
+                frame,
+                trees,
+                exit_after: exit_after.map(std::time::Duration::from_secs_f64),
+                cache_dir: Some(cache.unwrap_or_else(default_cache_dir)),
+            };
+            sylva::app::watch::watch(&ctx, &scenario, &opts)?;
+        }
         Command::Check { scenario } => {
             let (scenario, scene) = load_scene(&scenario)?;
             println!("{}", scenario.summary());
@@ -267,7 +318,13 @@ struct InputError(String);
 /// Exit code for an error: input errors 2, no adapter 3, else 1.
 fn exit_code(err: &anyhow::Error) -> u8 {
     for cause in err.chain() {
-        if cause.is::<ScenarioError>() || cause.is::<SceneError>() || cause.is::<InputError>() || cause.is::<sylva::app::bake::TooManyViews>() {
+        let input = cause.is::<ScenarioError>()
+            || cause.is::<SceneError>()
+            || cause.is::<InputError>()
+            || cause.is::<sylva::app::bake::TooManyViews>()
+            || cause.is::<sylva::app::live::LoadError>()
+            || matches!(cause.downcast_ref(), Some(sylva::app::watch::WatchFailure::Load(_)));
+        if input {
             return 2;
         }
         if cause.is::<GpuError>() {

@@ -5,6 +5,7 @@ use crate::camera::CameraPath;
 use crate::forest::scatter::{DensityMask, ScatterLayer};
 use crate::forest::{self, ModelError, TreeModel};
 use crate::lightfield::{BakeSettings, ViewLayout};
+use crate::reload::Changes;
 use crate::render::FrameInput;
 use crate::scenario::{RenderDesc, Scenario};
 use crate::sun::SunPath;
@@ -96,55 +97,12 @@ impl Scene {
     /// Loads what `scenario` references and prepares its paths.
     pub fn build(scenario: &Scenario) -> Result<Self, SceneError> {
         let terrain = Terrain::load(&scenario.terrain)?;
-        let species = scenario
-            .species
-            .iter()
-            .enumerate()
-            .map(|(index, s)| {
-                let model = forest::build_model(s).map_err(|source| SceneError::Model { index, source })?;
-                Ok(Species { name: s.name.clone(), model })
-            })
-            .collect::<Result<Vec<_>, SceneError>>()?;
-        let trees = scenario
-            .trees
-            .iter()
-            .map(|t| {
-                let species = scenario.species.iter().position(|s| s.name == t.species).expect("validated");
-                let xy = DVec2::from(t.position);
-                Tree {
-                    species,
-                    base: xy.extend(terrain.heightmap.height_at(xy)),
-                    height: t.height_m.unwrap_or(scenario.species[species].height_m),
-                    yaw_deg: t.yaw_deg,
-                    spacing_m: -1.0,
-                    ground_normal_z: terrain.heightmap.slope_deg_at(xy).to_radians().cos(),
-                }
-            })
-            .collect();
-        let forest = scenario
-            .forest
-            .iter()
-            .enumerate()
-            .map(|(index, l)| {
-                let mask = l.mask.as_deref().map(DensityMask::load).transpose().map_err(|message| SceneError::Mask { index, message })?;
-                let species = scenario.species.iter().position(|s| s.name == l.species).expect("validated");
-                Ok(ScatterLayer {
-                    species,
-                    density_per_m2: l.density_per_ha / 10_000.0,
-                    slope_deg: l.slope_deg,
-                    altitude_m: l.altitude_m,
-                    mask,
-                    height_m: scenario.species[species].height_m,
-                    height_variation: l.height_variation,
-                    seed: l.seed,
-                })
-            })
-            .collect::<Result<Vec<_>, SceneError>>()?;
+        let species = (0..scenario.species.len()).map(|k| build_species(scenario, k)).collect::<Result<Vec<_>, _>>()?;
         let lf = &scenario.lightfield;
         Ok(Scene {
-            forest,
+            trees: build_trees(scenario, &terrain),
+            forest: build_forest(scenario)?,
             species,
-            trees,
             bake: BakeSettings { layout: ViewLayout { n: lf.views_n }, resolution: lf.view_resolution, depth_bits: lf.depth_bits },
             name: scenario.name.clone(),
             terrain,
@@ -155,6 +113,49 @@ impl Scene {
             frame_count: scenario.flythrough.frame_count(),
             render: scenario.render.clone(),
         })
+    }
+
+    /// Brings the scene to `scenario`, rebuilding only the parts `changes` names (see
+    /// `reload::Changes`). Every new part is built before any is replaced, so on an error the
+    /// scene is left exactly as it was.
+    pub fn apply(&mut self, scenario: &Scenario, changes: &Changes) -> Result<(), SceneError> {
+        let terrain = changes.terrain.then(|| Terrain::load(&scenario.terrain)).transpose()?;
+        let species: Vec<(usize, Species)> = if changes.species_list {
+            (0..scenario.species.len()).map(|k| Ok((k, build_species(scenario, k)?))).collect::<Result<_, SceneError>>()?
+        } else {
+            changes.species.iter().map(|&k| Ok((k, build_species(scenario, k)?))).collect::<Result<_, SceneError>>()?
+        };
+        let forest = changes.scatter.then(|| build_forest(scenario)).transpose()?;
+        if let Some(t) = terrain {
+            self.terrain = t;
+            self.height_range_m = scenario.terrain.height_range_m;
+        }
+        if changes.species_list {
+            self.species = species.into_iter().map(|(_, s)| s).collect();
+        } else {
+            for (k, s) in species {
+                self.species[k] = s;
+            }
+        }
+        if let Some(f) = forest {
+            self.forest = f;
+        }
+        if changes.placed_trees {
+            self.trees = build_trees(scenario, &self.terrain);
+        }
+        if changes.sun {
+            self.sun = SunPath::from_desc(&scenario.sun);
+        }
+        if changes.camera {
+            self.camera = CameraPath::from_desc(&scenario.flythrough);
+            self.dt_s = scenario.flythrough.dt_s;
+            self.frame_count = scenario.flythrough.frame_count();
+        }
+        let lf = &scenario.lightfield;
+        self.bake = BakeSettings { layout: ViewLayout { n: lf.views_n }, resolution: lf.view_resolution, depth_bits: lf.depth_bits };
+        self.render = scenario.render.clone();
+        self.name = scenario.name.clone();
+        Ok(())
     }
 
     /// Whether the scene's frames draw any tree: trees placed one by one, or a forest drawn
@@ -183,4 +184,54 @@ impl Scene {
             sun: self.sun.at(t),
         }
     }
+}
+
+/// Species `k` of `scenario`, its model built or loaded.
+fn build_species(scenario: &Scenario, k: usize) -> Result<Species, SceneError> {
+    let s = &scenario.species[k];
+    let model = forest::build_model(s).map_err(|source| SceneError::Model { index: k, source })?;
+    Ok(Species { name: s.name.clone(), model })
+}
+
+/// The trees the scenario places one by one, standing on `terrain`.
+fn build_trees(scenario: &Scenario, terrain: &Terrain) -> Vec<Tree> {
+    scenario
+        .trees
+        .iter()
+        .map(|t| {
+            let species = scenario.species.iter().position(|s| s.name == t.species).expect("validated");
+            let xy = DVec2::from(t.position);
+            Tree {
+                species,
+                base: xy.extend(terrain.heightmap.height_at(xy)),
+                height: t.height_m.unwrap_or(scenario.species[species].height_m),
+                yaw_deg: t.yaw_deg,
+                spacing_m: -1.0,
+                ground_normal_z: terrain.heightmap.slope_deg_at(xy).to_radians().cos(),
+            }
+        })
+        .collect()
+}
+
+/// The scenario's forest layers, their density masks loaded.
+fn build_forest(scenario: &Scenario) -> Result<Vec<ScatterLayer>, SceneError> {
+    scenario
+        .forest
+        .iter()
+        .enumerate()
+        .map(|(index, l)| {
+            let mask = l.mask.as_deref().map(DensityMask::load).transpose().map_err(|message| SceneError::Mask { index, message })?;
+            let species = scenario.species.iter().position(|s| s.name == l.species).expect("validated");
+            Ok(ScatterLayer {
+                species,
+                density_per_m2: l.density_per_ha / 10_000.0,
+                slope_deg: l.slope_deg,
+                altitude_m: l.altitude_m,
+                mask,
+                height_m: scenario.species[species].height_m,
+                height_variation: l.height_variation,
+                seed: l.seed,
+            })
+        })
+        .collect()
 }

@@ -1,7 +1,7 @@
 //! Cooking the light fields a scene needs, through the on-disk cache, with a line per species.
 
 use crate::gpu::GpuContext;
-use crate::lightfield::{cook, CookReport, LightFieldBake};
+use crate::lightfield::{cook, CookReport, LightFieldBake, ViewLayout};
 use crate::scene::Scene;
 use std::path::{Path, PathBuf};
 
@@ -54,7 +54,12 @@ pub struct TooManyViews {
 
 /// Checks that the adapter's texture arrays hold a layer per view of the scene's bakes.
 pub fn check_views(ctx: &GpuContext, scene: &Scene) -> Result<(), TooManyViews> {
-    let (views, limit) = (scene.bake.layout.count(), ctx.device.limits().max_texture_array_layers);
+    check_view_count(ctx, scene.bake.layout)
+}
+
+/// Checks that the adapter's texture arrays hold a layer per view of `layout`.
+pub fn check_view_count(ctx: &GpuContext, layout: ViewLayout) -> Result<(), TooManyViews> {
+    let (views, limit) = (layout.count(), ctx.device.limits().max_texture_array_layers);
     if views > limit {
         return Err(TooManyViews { views, limit, adapter: ctx.info.name.clone() });
     }

@@ -1,5 +1,9 @@
-//! sylva's own hosts of the renderer: offscreen targets and the headless flythrough.
+//! sylva's own hosts of the renderer: offscreen targets, the headless flythrough, the live
+//! scene with its file watcher, the headless watcher and the window viewer.
 
 pub mod bake;
 pub mod fly;
 pub mod headless;
+pub mod live;
+pub mod watch;
+pub mod watcher;

@@ -2,7 +2,7 @@
 //! as a light field impostor reconstructed per pixel (billboard, iterative, raycast, hybrid).
 //! Pipelines are made on demand, one per mode, looked up by mode.
 
-use super::{shaders, DEPTH_FORMAT};
+use super::{shaders::ShaderSet, DEPTH_FORMAT};
 use crate::lightfield::bake::{model_bind_group_layout, vertex_layout, ModelBuffers};
 use crate::lightfield::{textures, LightFieldBake, LightFieldTextures};
 use crate::render::FrameInput;
@@ -11,6 +11,7 @@ use crate::scene::{Scene, Tree};
 use crate::terrain::Frustum;
 use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// Per-instance data; keep in sync with `InstanceIn` in impostor.wgsl and `TreeInstanceIn`
 /// in tree_mesh.wgsl.
@@ -129,6 +130,15 @@ pub struct ForestPass {
     species: Vec<SpeciesGpu>,
     mode: TreeMode,
     far_mode: TreeMode,
+    /// The shaders pipelines are built from (on demand, when a mode is first drawn).
+    shaders: Arc<ShaderSet>,
+}
+
+/// The forest's pipelines and the shaders they came from, kept while new ones are checked.
+pub struct ForestPipelines {
+    pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
+    shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
+    shaders: Arc<ShaderSet>,
 }
 
 /// Whether `far_mode` takes over distant trees drawn in `mode`.
@@ -146,6 +156,7 @@ impl ForestPass {
         format: wgpu::TextureFormat,
         scene: &Scene,
         lightfields: &[LightFieldBake],
+        shaders: Arc<ShaderSet>,
     ) -> Self {
         let model_layout = model_bind_group_layout(device);
         let lightfield_layout = textures::bind_group_layout(device);
@@ -158,38 +169,6 @@ impl ForestPass {
                 count: None,
             }],
         });
-        let species = scene
-            .species
-            .iter()
-            .enumerate()
-            .map(|(k, s)| {
-                let count = scene.trees.iter().filter(|t| t.species == k).count().max(1);
-                let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("species uniforms"),
-                    size: std::mem::size_of::<SpeciesUniforms>() as u64,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                let uniform_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("species"),
-                    layout: &species_layout,
-                    entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() }],
-                });
-                SpeciesGpu {
-                    model: ModelBuffers::new(device, queue, &model_layout, &s.model),
-                    bounds: s.model.bounds(),
-                    lightfield: lightfields.get(k).map(|b| (LightFieldTextures::new(device, queue, &lightfield_layout, b), b.clone())),
-                    uniforms,
-                    uniform_group,
-                    near: InstanceList::new(device, count),
-                    far: InstanceList::new(device, 1),
-                    crossfade: false,
-                }
-            })
-            .collect();
-        for s in scene.species.iter().skip(lightfields.len()) {
-            tracing::warn!("species {} has no light field: its trees are not drawn", s.name);
-        }
         let mut pass = ForestPass {
             frame_layout: frame_layout.clone(),
             model_layout,
@@ -198,12 +177,69 @@ impl ForestPass {
             format,
             pipelines: HashMap::new(),
             shadow_pipelines: HashMap::new(),
-            species,
+            species: Vec::new(),
             mode: scene.render.trees,
             far_mode: scene.render.impostor.far_mode,
+            shaders,
         };
+        pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.get(k))).collect();
+        for s in scene.species.iter().skip(lightfields.len()) {
+            tracing::warn!("species {} has no light field: its trees are not drawn", s.name);
+        }
         pass.set_mode(device, scene.render.trees, scene.render.impostor.far_mode);
         pass
+    }
+
+    /// Uploads species `k` of `scene` with its light field (none: its trees are not drawn).
+    fn upload_species(&self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: Option<&LightFieldBake>) -> SpeciesGpu {
+        let s = &scene.species[k];
+        let count = scene.trees.iter().filter(|t| t.species == k).count().max(1);
+        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("species uniforms"),
+            size: std::mem::size_of::<SpeciesUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let uniform_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("species"),
+            layout: &self.species_layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() }],
+        });
+        SpeciesGpu {
+            model: ModelBuffers::new(device, queue, &self.model_layout, &s.model),
+            bounds: s.model.bounds(),
+            lightfield: lightfield.map(|b| (LightFieldTextures::new(device, queue, &self.lightfield_layout, b), b.clone())),
+            uniforms,
+            uniform_group,
+            near: InstanceList::new(device, count),
+            far: InstanceList::new(device, 1),
+            crossfade: false,
+        }
+    }
+
+    /// Replaces species `k`'s mesh and light field after its model changed; the other
+    /// species and the pipelines stay.
+    pub fn replace_species(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: &LightFieldBake) {
+        self.species[k] = self.upload_species(device, queue, scene, k, Some(lightfield));
+    }
+
+    /// Builds every pipeline in use anew from `shaders`; returns the old ones, which
+    /// [`ForestPass::restore_pipelines`] puts back (the host checks for errors around this).
+    pub fn rebuild_pipelines(&mut self, device: &wgpu::Device, shaders: Arc<ShaderSet>) -> ForestPipelines {
+        let old = ForestPipelines {
+            pipelines: std::mem::take(&mut self.pipelines),
+            shadow_pipelines: std::mem::take(&mut self.shadow_pipelines),
+            shaders: std::mem::replace(&mut self.shaders, shaders),
+        };
+        self.set_mode(device, self.mode, self.far_mode);
+        old
+    }
+
+    /// Puts back pipelines [`ForestPass::rebuild_pipelines`] replaced.
+    pub fn restore_pipelines(&mut self, old: ForestPipelines) {
+        self.pipelines = old.pipelines;
+        self.shadow_pipelines = old.shadow_pipelines;
+        self.shaders = old.shaders;
     }
 
     /// Switches how trees are drawn, near and (impostor modes only) beyond the far distance,
@@ -241,7 +277,7 @@ impl ForestPass {
         let name = if geometry { "tree_mesh" } else { "impostor" };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(name),
-            source: wgpu::ShaderSource::Wgsl(shaders::source(name).into()),
+            source: wgpu::ShaderSource::Wgsl(self.shaders.source(name).into()),
         });
         // Both read the species' light field (group 2) and uniforms (group 3): the mesh for the
         // sun's path through its crown, so that both are lit alike.

@@ -11,7 +11,7 @@ mod sky;
 mod terrain;
 mod uniforms;
 
-pub use shaders::{all as shader_sources, source as shader_source, views_include};
+pub use shaders::{all as shader_sources, source as shader_source, views_include, ShaderSet};
 pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
@@ -21,8 +21,10 @@ use crate::scenario::TreeMode;
 use crate::camera::CameraPose;
 use crate::scene::Scene;
 use crate::scenario::RenderDesc;
+use crate::reload::Changes;
 use crate::sun::SunPosition;
 use std::fmt;
+use std::sync::Arc;
 
 /// Depth format the renderer expects of the host's depth target (reversed Z: clear to 0).
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
@@ -126,6 +128,10 @@ pub struct Renderer {
     tiles: crate::forest::stream::TileCache,
     settings: RenderDesc,
     plan: RenderPlan,
+    /// Kept to rebuild passes on a reload.
+    frame_layout: wgpu::BindGroupLayout,
+    color_format: wgpu::TextureFormat,
+    shaders: Arc<ShaderSet>,
 }
 
 impl Renderer {
@@ -202,21 +208,96 @@ impl Renderer {
         // The shadow passes draw into the maps, so their frames bind the blank ones.
         let shadow_frame_bind_groups: [wgpu::BindGroup; shadow::CASCADES] =
             std::array::from_fn(|k| frame_group("shadow frame", &shadow_frame_buffers[k], &shadow_map.blank));
-        let sky = sky::SkyPass::new(device, &frame_layout, color_format);
-        let terrain = terrain::TerrainPass::new(
-            device,
-            queue,
-            &frame_layout,
-            color_format,
-            &scene.terrain,
-            scene.height_range_m,
-        );
+        let shaders = Arc::new(ShaderSet::built_in());
+        let sky = sky::SkyPass::new(device, &frame_layout, color_format, &shaders);
+        let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders);
         let forest = scene
             .draws_trees()
-            .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields));
+            .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields, shaders.clone()));
         let plan = Self::plan_for(scene, lightfields.len());
         tracing::info!("{plan}");
-        Renderer { device: device.clone(), frame_buffer, frame_bind_group, shadow_map, shadow_frame_buffers, shadow_frame_bind_groups, sky, terrain, forest, tiles: Default::default(), settings: scene.render.clone(), plan }
+        Renderer {
+            device: device.clone(),
+            frame_buffer,
+            frame_bind_group,
+            shadow_map,
+            shadow_frame_buffers,
+            shadow_frame_bind_groups,
+            sky,
+            terrain,
+            forest,
+            tiles: Default::default(),
+            settings: scene.render.clone(),
+            plan,
+            frame_layout,
+            color_format,
+            shaders,
+        }
+    }
+
+    /// Brings the GPU side up to `scene` after `Scene::apply(changes)`, rebuilding only what
+    /// `changes` names. `lightfields` holds every species' light field, in order, with those
+    /// of `changes.species` (or all, for `species_list`) cooked anew. The tree mode returns to
+    /// the scenario's: a host that overrides it sets it again.
+    pub fn apply(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, changes: &Changes, lightfields: &[LightFieldBake]) {
+        if changes.terrain {
+            self.terrain = terrain::TerrainPass::new(device, queue, &self.frame_layout, self.color_format, &scene.terrain, scene.height_range_m, &self.shaders);
+        }
+        if changes.scatter {
+            // Tiles are scattered again as the camera needs them.
+            self.tiles = Default::default();
+        }
+        if changes.species_list || scene.draws_trees() != self.forest.is_some() {
+            self.forest = scene.draws_trees().then(|| {
+                forest::ForestPass::new(device, queue, &self.frame_layout, self.color_format, scene, lightfields, self.shaders.clone())
+            });
+        } else if let Some(forest) = &mut self.forest {
+            for &k in &changes.species {
+                if let Some(bake) = lightfields.get(k) {
+                    forest.replace_species(device, queue, scene, k, bake);
+                }
+            }
+        }
+        self.set_settings(device, scene.render.clone());
+        self.plan = Self::plan_for(scene, lightfields.len());
+    }
+
+    /// Builds every pipeline anew from `shaders`. If the shaders fail validation (WGSL
+    /// errors, a changed interface), the old pipelines stay and the error is returned.
+    pub fn reload_shaders(&mut self, device: &wgpu::Device, shaders: ShaderSet) -> Result<(), String> {
+        let shaders = Arc::new(shaders);
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let sky = sky::SkyPass::new(device, &self.frame_layout, self.color_format, &shaders);
+        let old_terrain = self.terrain.rebuild_pipelines(device, &self.frame_layout, self.color_format, &shaders);
+        let old_forest = self.forest.as_mut().map(|f| f.rebuild_pipelines(device, shaders.clone()));
+        match pollster::block_on(scope.pop()) {
+            None => {
+                self.sky = sky;
+                self.shaders = shaders;
+                Ok(())
+            }
+            Some(error) => {
+                self.terrain.restore_pipelines(old_terrain);
+                if let (Some(f), Some(old)) = (self.forest.as_mut(), old_forest) {
+                    f.restore_pipelines(old);
+                }
+                Err(error.to_string())
+            }
+        }
+    }
+
+    /// Scatters every forest tile the camera of `input` needs at once, instead of a few a
+    /// frame: for single frames such as previews, where a half-filled forest would mislead.
+    pub fn stream_forest_now(&mut self, scene: &Scene, input: &FrameInput) {
+        if self.forest.is_some() {
+            let eye = input.camera.position.truncate();
+            self.tiles.update(&scene.forest, &scene.terrain.heightmap, eye, self.settings.forest_distance_m, usize::MAX);
+        }
+    }
+
+    /// The tree mode in use.
+    pub fn tree_mode(&self) -> TreeMode {
+        self.settings.trees
     }
 
     /// Switches how trees are drawn (building that mode's pipeline the first time).

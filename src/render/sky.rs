@@ -1,6 +1,6 @@
 //! The sky pass: clears the colour target and paints the sky and the sun behind everything.
 
-use super::shaders;
+use super::shaders::ShaderSet;
 
 /// Sky pipeline; reads only the frame uniforms.
 pub struct SkyPass {
@@ -9,10 +9,10 @@ pub struct SkyPass {
 
 impl SkyPass {
     /// Builds the pipeline for colour targets of `format`.
-    pub fn new(device: &wgpu::Device, frame_layout: &wgpu::BindGroupLayout, format: wgpu::TextureFormat) -> Self {
+    pub fn new(device: &wgpu::Device, frame_layout: &wgpu::BindGroupLayout, format: wgpu::TextureFormat, shaders: &ShaderSet) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("sky"),
-            source: wgpu::ShaderSource::Wgsl(shaders::source("sky").into()),
+            source: wgpu::ShaderSource::Wgsl(shaders.source("sky").into()),
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("sky"),

@@ -1,7 +1,7 @@
 //! The terrain pass: heightmap textures, one template mesh per level of detail, and the chunks
 //! of the frame drawn instanced, each at its level.
 
-use super::{shaders, uniforms, FrameInput, DEPTH_FORMAT};
+use super::{shaders::ShaderSet, uniforms, FrameInput, DEPTH_FORMAT};
 use crate::scenario::RenderDesc;
 use crate::terrain::{Frustum, Terrain};
 use bytemuck::{Pod, Zeroable};
@@ -39,6 +39,8 @@ pub struct TerrainPass {
     pipeline: wgpu::RenderPipeline,
     /// Depth only, into the sun's shadow map.
     shadow_pipeline: wgpu::RenderPipeline,
+    /// The terrain's own bind group layout, for rebuilding the pipelines.
+    layout: wgpu::BindGroupLayout,
     bind_group: wgpu::BindGroup,
     lods: Vec<LodMesh>,
     instances: wgpu::Buffer,
@@ -65,6 +67,7 @@ impl TerrainPass {
         format: wgpu::TextureFormat,
         terrain: &Terrain,
         height_range: (f64, f64),
+        shaders: &ShaderSet,
     ) -> Self {
         let hm = &terrain.heightmap;
         let size = wgpu::Extent3d { width: hm.width as u32, height: hm.height as u32, depth_or_array_layers: 1 };
@@ -160,9 +163,29 @@ impl TerrainPass {
             usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format));
-        let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None);
-        TerrainPass { pipeline, shadow_pipeline, bind_group, lods, instances, draws: Vec::new() }
+        let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format), shaders);
+        let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None, shaders);
+        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, instances, draws: Vec::new() }
+    }
+
+    /// Builds the pipelines anew from `shaders`; returns the old ones, for
+    /// [`TerrainPass::restore_pipelines`] (the host checks for errors around this).
+    pub fn rebuild_pipelines(
+        &mut self,
+        device: &wgpu::Device,
+        frame_layout: &wgpu::BindGroupLayout,
+        format: wgpu::TextureFormat,
+        shaders: &ShaderSet,
+    ) -> [wgpu::RenderPipeline; 2] {
+        let pipeline = Self::pipeline(device, frame_layout, &self.layout, Some(format), shaders);
+        let shadow = Self::pipeline(device, frame_layout, &self.layout, None, shaders);
+        [std::mem::replace(&mut self.pipeline, pipeline), std::mem::replace(&mut self.shadow_pipeline, shadow)]
+    }
+
+    /// Puts back pipelines [`TerrainPass::rebuild_pipelines`] replaced.
+    pub fn restore_pipelines(&mut self, [pipeline, shadow]: [wgpu::RenderPipeline; 2]) {
+        self.pipeline = pipeline;
+        self.shadow_pipeline = shadow;
     }
 
     fn pipeline(
@@ -170,12 +193,13 @@ impl TerrainPass {
         frame_layout: &wgpu::BindGroupLayout,
         terrain_layout: &wgpu::BindGroupLayout,
         format: Option<wgpu::TextureFormat>,
+        shaders: &ShaderSet,
     ) -> wgpu::RenderPipeline {
         // Without a colour format: the depth-only pipeline of the shadow map (depth 0 nearest
         // the sun), instead of the reversed-Z view.
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("terrain"),
-            source: wgpu::ShaderSource::Wgsl(shaders::source("terrain").into()),
+            source: wgpu::ShaderSource::Wgsl(shaders.source("terrain").into()),
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("terrain"),
