@@ -27,6 +27,12 @@ pub enum GpuError {
         /// The adapters found, one description each.
         available: String,
     },
+    /// The window system gave no surface to draw into.
+    #[error("cannot draw into the window: {message}")]
+    Surface {
+        /// What wgpu said.
+        message: String,
+    },
     /// The adapter refused to create a device.
     #[error("the GPU adapter {adapter} could not create a device: {message}")]
     Device {
@@ -93,13 +99,21 @@ pub fn create_headless(wanted: Option<&str>) -> Result<GpuContext, GpuError> {
     if adapters.is_empty() {
         return Err(GpuError::NoAdapter);
     }
+    open(adapters, wanted.as_deref())
+}
+
+/// Picks an adapter of `adapters` (best first, or the one `wanted` names) and opens its device.
+fn open(mut adapters: Vec<wgpu::Adapter>, wanted: Option<&str>) -> Result<GpuContext, GpuError> {
+    if adapters.is_empty() {
+        return Err(GpuError::NoAdapter);
+    }
     adapters.sort_by_key(|a| rank(&a.get_info()));
-    let adapter = match &wanted {
+    let adapter = match wanted {
         Some(w) => {
             let found = adapters.iter().position(|a| matches(&a.get_info(), w));
             let Some(i) = found else {
                 let available = adapters.iter().map(|a| describe(&a.get_info())).collect::<Vec<_>>().join("; ");
-                return Err(GpuError::NoMatch { wanted: w.clone(), available });
+                return Err(GpuError::NoMatch { wanted: w.to_owned(), available });
             };
             adapters.swap_remove(i)
         }
@@ -122,6 +136,22 @@ pub fn create_headless(wanted: Option<&str>) -> Result<GpuContext, GpuError> {
     };
     tracing::info!("adapter: {}, driver {}", describe(&info), report.driver);
     Ok(GpuContext { adapter, device, queue, info: report })
+}
+
+/// A context whose adapter can present to `window`, and the window's surface. Vulkan is
+/// preferred, then GL; `wanted` (or `SYLVA_ADAPTER`) picks as for [`create_headless`].
+pub fn create_for_window(window: std::sync::Arc<winit::window::Window>, wanted: Option<&str>) -> Result<(GpuContext, wgpu::Surface<'static>), GpuError> {
+    let env = std::env::var(ADAPTER_ENV).ok().filter(|s| !s.is_empty());
+    let wanted = wanted.map(str::to_owned).or(env);
+    let backends = wgpu::Backends::VULKAN | wgpu::Backends::GL;
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends,
+        ..wgpu::InstanceDescriptor::new_with_display_handle_from_env(Box::new(window.clone()))
+    });
+    let surface = instance.create_surface(window).map_err(|e| GpuError::Surface { message: e.to_string() })?;
+    let adapters: Vec<wgpu::Adapter> =
+        pollster::block_on(instance.enumerate_adapters(backends)).into_iter().filter(|a| a.is_surface_supported(&surface)).collect();
+    Ok((open(adapters, wanted.as_deref())?, surface))
 }
 
 /// Maps a read-back buffer of `rows` rows of `padded_row` bytes, waits for the GPU, and

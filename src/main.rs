@@ -77,6 +77,43 @@ enum Command {
         #[arg(long, value_parser = parse_region, allow_hyphen_values = true)]
         region: Option<(f64, f64, f64, f64)>,
     },
+    /// Open a window on a scenario: fly freely or follow the flythrough, with a panel of
+    /// frame times and controls; saving the scenario, a file it uses or a shader reloads it.
+    View {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// Window size WxH [default: the scenario's].
+        #[arg(long, value_parser = parse_size)]
+        size: Option<(u32, u32)>,
+        /// How trees are drawn, as for `fly` (the panel switches it too).
+        #[arg(long, value_parser = TreeMode::parse)]
+        trees: Option<TreeMode>,
+        /// Quit after this many frames.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        frames: Option<u64>,
+        /// Quit after this many seconds.
+        #[arg(long, value_parser = parse_seconds)]
+        exit_after: Option<f64>,
+        /// Save the last frame, panel included, as PNG on quitting.
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        /// Hot-reload shaders from this copy of sylva's shaders/ folder
+        /// [default: ./shaders when it holds sylva's shaders].
+        #[arg(long)]
+        shaders: Option<PathBuf>,
+        /// Draw with the built-in shaders and do not watch any shader folder.
+        #[arg(long, conflicts_with = "shaders")]
+        no_shader_reload: bool,
+        /// Do not wait for the display between frames (to measure the frame rate).
+        #[arg(long)]
+        no_vsync: bool,
+        /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// GPU adapter, as for `fly`.
+        #[arg(long)]
+        adapter: Option<String>,
+    },
     /// Watch a scenario headless: reload it whenever it or a file it references is saved, and
     /// write DIR/preview.png after each successful reload.
     Watch {
@@ -270,6 +307,33 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             std::fs::write(&csv, out).with_context(|| csv.display().to_string())?;
             println!("wrote {} trees in [{:.0}, {:.0}]..[{:.0}, {:.0}] to {}", trees.len(), lo.x, lo.y, hi.x, hi.y, csv.display());
         }
+        Command::View { scenario, size, trees, frames, exit_after, screenshot, shaders, no_shader_reload, no_vsync, cache, adapter } => {
+            scenario::load_file(&scenario)?;
+            let shader_dir = if no_shader_reload {
+                None
+            } else {
+                shaders.or_else(|| {
+                    let here = PathBuf::from("shaders");
+                    sylva::render::ShaderSet::file_names().all(|f| here.join(f).is_file()).then_some(here)
+                })
+            };
+            if let Some(dir) = &shader_dir {
+                println!("shaders: hot-reloading from {}", dir.display());
+            }
+            let opts = sylva::app::viewer::ViewOptions {
+                size,
+                trees,
+                frames,
+                exit_after: exit_after.map(std::time::Duration::from_secs_f64),
+                screenshot,
+                shader_dir,
+                adapter,
+                vsync: !no_vsync,
+                cache_dir: Some(cache.unwrap_or_else(default_cache_dir)),
+            };
+            let summary = sylva::app::viewer::view(&scenario, opts)?;
+            println!("{summary}");
+        }
         Command::Watch { scenario, out, size, frame, trees, exit_after, cache, adapter } => {
             // Fail on a bad scenario before starting the GPU, with exit code 2.
             scenario::load_file(&scenario)?;
@@ -323,11 +387,12 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || cause.is::<InputError>()
             || cause.is::<sylva::app::bake::TooManyViews>()
             || cause.is::<sylva::app::live::LoadError>()
-            || matches!(cause.downcast_ref(), Some(sylva::app::watch::WatchFailure::Load(_)));
+            || matches!(cause.downcast_ref(), Some(sylva::app::watch::WatchFailure::Load(_)))
+            || matches!(cause.downcast_ref(), Some(sylva::app::viewer::ViewError::Load(_)));
         if input {
             return 2;
         }
-        if cause.is::<GpuError>() {
+        if cause.is::<GpuError>() || matches!(cause.downcast_ref(), Some(sylva::app::viewer::ViewError::Gpu(_))) {
             return 3;
         }
     }

@@ -137,6 +137,27 @@ impl SunPath {
         }
     }
 
+    /// The sun at simulation time `t` with its clock moved by `shift_s` seconds: real UTC
+    /// seconds for a geographic sun, keyframe seconds for keyframes (the viewer's sun slider).
+    pub fn at_shifted(&self, t: f64, shift_s: f64) -> SunPosition {
+        match self {
+            SunPath::Geographic { lat_deg, lon_deg, start, time_scale } => {
+                let offset = time::Duration::seconds_f64(t * time_scale + shift_s);
+                solar_position(*lat_deg, *lon_deg, start.saturating_add(offset))
+            }
+            SunPath::Keyframes(keys) => interpolate_keyframes(keys, t + shift_s),
+        }
+    }
+
+    /// How far the viewer's sun slider reaches each way, seconds: half a day for a geographic
+    /// sun, the keyframes' span for keyframes.
+    pub fn shift_range_s(&self) -> f64 {
+        match self {
+            SunPath::Geographic { .. } => 12.0 * 3600.0,
+            SunPath::Keyframes(keys) => keys.last().zip(keys.first()).map_or(0.0, |(l, f)| l.t - f.t),
+        }
+    }
+
     /// The sun at simulation time `t` seconds.
     pub fn at(&self, t: f64) -> SunPosition {
         match self {
@@ -249,5 +270,20 @@ mod tests {
         assert!((d - DVec3::X).length() < 1e-12);
         let up = SunPosition { azimuth_deg: 12.0, elevation_deg: 90.0 }.direction();
         assert!((up - DVec3::Z).length() < 1e-12);
+    }
+
+    #[test]
+    fn shifting_the_clock_moves_a_geographic_sun_by_real_time_and_keyframes_by_their_time() {
+        let start = time::macros::datetime!(2026-06-21 06:00 UTC);
+        let path = SunPath::Geographic { lat_deg: 47.0, lon_deg: 8.0, start, time_scale: 60.0 };
+        // Two sim seconds at ×60 plus an hour and 58 minutes: 08:00 UTC.
+        let shifted = path.at_shifted(2.0, 118.0 * 60.0);
+        let direct = solar_position(47.0, 8.0, time::macros::datetime!(2026-06-21 08:00 UTC));
+        assert!((shifted.elevation_deg - direct.elevation_deg).abs() < 1e-9);
+        assert_eq!(path.shift_range_s(), 43_200.0);
+        let k = |t, el| SunKeyframe { t, azimuth_deg: 180.0, elevation_deg: el };
+        let keys = SunPath::Keyframes(vec![k(0.0, 10.0), k(10.0, 30.0)]);
+        assert!((keys.at_shifted(2.0, 3.0).elevation_deg - 20.0).abs() < 1e-12);
+        assert_eq!(keys.shift_range_s(), 10.0);
     }
 }

@@ -3,7 +3,11 @@
 
 pub mod bake;
 pub mod fly;
+pub mod free_camera;
 pub mod headless;
 pub mod live;
+pub mod viewer;
+pub mod viewer_panel;
 pub mod watch;
 pub mod watcher;
+pub mod window;

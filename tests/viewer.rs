@@ -1,0 +1,163 @@
+//! `sylva view` in a real window, under Xvfb (which `.ci/run` installs): it draws its frames,
+//! quits on `--frames` and `--exit-after`, saves a screenshot, and hot-reloads the scenario and
+//! its shaders while it runs. Without a display and without Xvfb these tests fail: they never
+//! skip.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
+
+/// An X server of the test's own, on a display number no other test run uses.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Xvfb {
+    fn start(offset: u32) -> Xvfb {
+        let n = 90 + offset + (std::process::id() % 400) * 2;
+        let child = Command::new("Xvfb")
+            .args([format!(":{n}").as_str(), "-screen", "0", "1280x800x24", "-nolisten", "tcp"])
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb runs (Debian: apt-get install xvfb; .ci/run installs it)");
+        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !socket.exists() {
+            assert!(Instant::now() < deadline, "Xvfb did not start on :{n}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Xvfb { child, display: format!(":{n}") }
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("viewer-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let ground = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(33, 33, |_, y| image::Luma([(2000 * y) as u16]));
+    ground.save(dir.join("ground.png")).unwrap();
+    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/watch.ron"), dir.join("scene.ron")).unwrap();
+    dir
+}
+
+fn view(x: &Xvfb, dir: &Path, args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .arg("view")
+        .arg("scene.ron")
+        .args(args)
+        .current_dir(dir)
+        .env("DISPLAY", &x.display)
+        .env("SYLVA_CACHE", Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("sylva view starts")
+}
+
+fn lines_of(child: &mut Child) -> Receiver<String> {
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+fn expect(lines: &Receiver<String>, log: &mut Vec<String>, prefix: &str) -> String {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let line = lines
+            .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+            .unwrap_or_else(|_| panic!("no line {prefix:?}; stdout:\n{}", log.join("\n")));
+        log.push(line.clone());
+        if line.starts_with(prefix) {
+            return line;
+        }
+    }
+}
+
+fn finish(mut child: Child, log: &mut Vec<String>, lines: &Receiver<String>) -> std::process::ExitStatus {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            log.extend(lines.try_iter());
+            return status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the viewer did not quit; stdout:\n{}", log.join("\n"));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn the_viewer_draws_60_frames_quits_and_saves_a_screenshot() {
+    let x = Xvfb::start(0);
+    let dir = scratch("frames");
+    let shot = dir.join("shot.png");
+    let mut child = view(&x, &dir, &["--size", "640x360", "--frames", "60", "--no-vsync", "--no-shader-reload", "--screenshot", shot.to_str().unwrap()]);
+    let lines = lines_of(&mut child);
+    let mut log = Vec::new();
+    let status = finish(child, &mut log, &lines);
+    assert!(status.success(), "exit {status}; stdout:\n{}", log.join("\n"));
+    let summary = log.iter().find(|l| l.starts_with("viewer: ")).unwrap_or_else(|| panic!("no summary in\n{}", log.join("\n")));
+    assert!(summary.starts_with("viewer: 60 frames at 640×360"), "{summary}");
+    let img = image::open(&shot).expect("the screenshot is a PNG").to_rgba8();
+    assert_eq!(img.dimensions(), (640, 360));
+    // The panel on the left is dark grey; the sky above the forest on the right is blue.
+    let panel = img.get_pixel(5, 340);
+    let sky = img.get_pixel(600, 5);
+    assert!(panel[0] < 60 && panel[0].abs_diff(panel[2]) < 8, "panel {panel:?}");
+    assert!(sky[2] > 150 && sky[2] > sky[0] + 20, "sky {sky:?}");
+}
+
+#[test]
+fn the_viewer_reloads_scenario_and_shaders_and_keeps_running() {
+    let x = Xvfb::start(1);
+    let dir = scratch("reload");
+    let shaders = dir.join("shaders");
+    std::fs::create_dir_all(&shaders).unwrap();
+    for name in sylva::render::ShaderSet::file_names() {
+        std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders").join(name), shaders.join(name)).unwrap();
+    }
+    let mut child = view(&x, &dir, &["--size", "640x360", "--exit-after", "45", "--no-vsync", "--shaders", "shaders"]);
+    let lines = lines_of(&mut child);
+    let mut log = Vec::new();
+    expect(&lines, &mut log, "adapter: ");
+    // Let it draw a few frames first.
+    std::thread::sleep(Duration::from_secs(3));
+    let sky = shaders.join("sky.wgsl");
+    let good = std::fs::read_to_string(&sky).unwrap();
+    std::fs::write(&sky, good.replace("fn fs_main(", "fn fs_main((")).unwrap();
+    let line = expect(&lines, &mut log, "shaders reload");
+    assert!(line.starts_with("shaders reload failed"), "{line}");
+    std::fs::write(&sky, &good).unwrap();
+    let line = expect(&lines, &mut log, "shaders reload");
+    assert!(line.starts_with("shaders reload ok"), "{line}");
+    let scenario = dir.join("scene.ron");
+    let text = std::fs::read_to_string(&scenario).unwrap();
+    std::fs::write(&scenario, text.replace("density_per_ha: 6.0", "density_per_ha: 6.0,,")).unwrap();
+    let line = expect(&lines, &mut log, "scenario reload");
+    assert!(line.starts_with("scenario reload failed") && line.contains("scene.ron:"), "{line}");
+    std::fs::write(&scenario, text.replace("09:00:00Z", "17:00:00Z")).unwrap();
+    let line = expect(&lines, &mut log, "scenario reload");
+    assert!(line.starts_with("scenario reload ok: rebuilt uniforms"), "{line}");
+    let status = finish(child, &mut log, &lines);
+    assert!(status.success(), "exit {status}; stdout:\n{}", log.join("\n"));
+    assert!(log.iter().any(|l| l.starts_with("viewer: ")), "{}", log.join("\n"));
+}
