@@ -123,7 +123,7 @@ fn shaders_that_fail_validation_keep_the_old_pipelines() {
     for broken in [text.replace("fn fs_main(", "fn fs_main(("), text.replace("let up = dir.z;", "let up = dir;")] {
         std::fs::write(&sky, broken).unwrap();
         let err = renderer.reload_shaders(&ctx.device, ShaderSet::load_dir(&dir).unwrap()).unwrap_err();
-        assert!(!err.is_empty());
+        assert!(err.contains("sky.wgsl:"), "the error names the shader file and line: {err}");
         let after = render_preview(ctx, &mut renderer, &live.scene, SIZE, 0);
         if after != before {
             save_on_failure("broken-shader", &after);

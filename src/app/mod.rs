@@ -8,6 +8,7 @@ pub mod headless;
 pub mod live;
 pub mod viewer;
 pub mod viewer_panel;
+mod viewer_session;
 pub mod watch;
 pub mod watcher;
 pub mod window;

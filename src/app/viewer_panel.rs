@@ -110,7 +110,7 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, camera: &mut ViewerCamera
         ui.add(egui::Slider::new(&mut camera.speed_m_s, 1.0..=2000.0).logarithmic(true).text("m/s"));
         ui.small("W A S D: fly, Q E: down/up, Shift: fast, right mouse button: look");
     }
-    ui.small("F: follow/free, Space: play/pause, Esc: quit");
+    ui.small("F: follow/free, Space: play/pause, Tab: hide this panel, Esc: quit");
     ui.separator();
     // Hours for a geographic sun's half-day reach, seconds for short keyframe spans.
     let (unit, per) = if state.sun_range_s >= 3600.0 { ("h", 3600.0) } else { ("s", 1.0) };

@@ -12,7 +12,7 @@ use crate::scenario::TreeMode;
 use crate::scene::Scene;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 /// How to watch.
 #[derive(Debug, Clone)]
@@ -67,12 +67,6 @@ fn write_preview(dir: &Path, img: &image::RgbaImage) -> Result<PathBuf, FlyError
     Ok(path)
 }
 
-/// Milliseconds since the newest modification of `files`, or `None` if none can be read.
-fn since_saved_ms(files: &[PathBuf]) -> Option<f64> {
-    let newest = files.iter().filter_map(|f| std::fs::metadata(f).and_then(|m| m.modified()).ok()).max()?;
-    SystemTime::now().duration_since(newest).ok().map(|d| d.as_secs_f64() * 1e3)
-}
-
 /// Prints a line to stdout at once (the log a script follows).
 fn say(line: &str) {
     let mut out = std::io::stdout().lock();
@@ -122,7 +116,7 @@ pub fn watch(ctx: &GpuContext, path: &Path, opts: &WatchOptions) -> Result<(), W
                 let img = render_preview(ctx, &mut renderer, &live.scene, size(&live), opts.frame);
                 write_preview(&opts.out_dir, &img)?;
                 let frame_ms = t.elapsed().as_secs_f64() * 1e3;
-                let latency = since_saved_ms(&touched).map_or_else(String::new, |l| format!("; save to preview {l:.0} ms"));
+                let latency = super::watcher::since_modified_ms(&touched).map_or_else(String::new, |l| format!("; save to preview {l:.0} ms"));
                 say(&format!("reload {reloads} ok: rebuilt {} in {:.1} ms; preview in {frame_ms:.0} ms{latency}", done.rebuilt.join(", "), done.ms));
             }
             Err(e) => say(&format!("reload {reloads} failed, keeping the last good scene: {}", e.describe())),

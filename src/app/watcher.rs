@@ -181,6 +181,13 @@ impl FileWatcher {
     }
 }
 
+/// Milliseconds since the newest modification of `files` (the save a reload answers), or
+/// `None` if none can be read.
+pub fn since_modified_ms(files: &[PathBuf]) -> Option<f64> {
+    let newest = files.iter().filter_map(|f| std::fs::metadata(f).and_then(|m| m.modified()).ok()).max()?;
+    std::time::SystemTime::now().duration_since(newest).ok().map(|d| d.as_secs_f64() * 1e3)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,6 +5,8 @@
 //! depends on arrives in a [`FrameInput`]; nothing here reads a clock or a file.
 
 mod forest;
+mod plan;
+mod reload;
 mod shaders;
 mod shadow;
 mod sky;
@@ -12,6 +14,7 @@ mod terrain;
 mod uniforms;
 
 pub use shaders::{all as shader_sources, source as shader_source, views_include, ShaderSet};
+pub use plan::RenderPlan;
 pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
@@ -21,9 +24,7 @@ use crate::scenario::TreeMode;
 use crate::camera::CameraPose;
 use crate::scene::Scene;
 use crate::scenario::RenderDesc;
-use crate::reload::Changes;
 use crate::sun::SunPosition;
-use std::fmt;
 use std::sync::Arc;
 
 /// Depth format the renderer expects of the host's depth target (reversed Z: clear to 0).
@@ -50,28 +51,6 @@ pub struct RenderTargets<'a> {
     pub depth: &'a wgpu::TextureView,
     /// Size of both, pixels.
     pub size: (u32, u32),
-}
-
-/// The passes a scene needs, in order, with why others are absent. Passes the scene does not
-/// need are not created.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RenderPlan {
-    /// Pass names in recording order; these are the names in `budget.json`.
-    pub passes: Vec<&'static str>,
-    /// One line per pass or resource left out, and why.
-    pub omitted: Vec<String>,
-    /// Terrain resources: heightmap samples, chunks, levels of detail.
-    pub terrain: String,
-}
-
-impl fmt::Display for RenderPlan {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "render plan: {} | terrain {}", self.passes.join(" → "), self.terrain)?;
-        for o in &self.omitted {
-            write!(f, " | {o}")?;
-        }
-        Ok(())
-    }
 }
 
 /// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`).
@@ -214,7 +193,7 @@ impl Renderer {
         let forest = scene
             .draws_trees()
             .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields, shaders.clone()));
-        let plan = Self::plan_for(scene, lightfields.len());
+        let plan = RenderPlan::for_scene(scene, lightfields.len());
         tracing::info!("{plan}");
         Renderer {
             device: device.clone(),
@@ -232,57 +211,6 @@ impl Renderer {
             frame_layout,
             color_format,
             shaders,
-        }
-    }
-
-    /// Brings the GPU side up to `scene` after `Scene::apply(changes)`, rebuilding only what
-    /// `changes` names. `lightfields` holds every species' light field, in order, with those
-    /// of `changes.species` (or all, for `species_list`) cooked anew. The tree mode returns to
-    /// the scenario's: a host that overrides it sets it again.
-    pub fn apply(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, changes: &Changes, lightfields: &[LightFieldBake]) {
-        if changes.terrain {
-            self.terrain = terrain::TerrainPass::new(device, queue, &self.frame_layout, self.color_format, &scene.terrain, scene.height_range_m, &self.shaders);
-        }
-        if changes.scatter {
-            // Tiles are scattered again as the camera needs them.
-            self.tiles = Default::default();
-        }
-        if changes.species_list || scene.draws_trees() != self.forest.is_some() {
-            self.forest = scene.draws_trees().then(|| {
-                forest::ForestPass::new(device, queue, &self.frame_layout, self.color_format, scene, lightfields, self.shaders.clone())
-            });
-        } else if let Some(forest) = &mut self.forest {
-            for &k in &changes.species {
-                if let Some(bake) = lightfields.get(k) {
-                    forest.replace_species(device, queue, scene, k, bake);
-                }
-            }
-        }
-        self.set_settings(device, scene.render.clone());
-        self.plan = Self::plan_for(scene, lightfields.len());
-    }
-
-    /// Builds every pipeline anew from `shaders`. If the shaders fail validation (WGSL
-    /// errors, a changed interface), the old pipelines stay and the error is returned.
-    pub fn reload_shaders(&mut self, device: &wgpu::Device, shaders: ShaderSet) -> Result<(), String> {
-        let shaders = Arc::new(shaders);
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let sky = sky::SkyPass::new(device, &self.frame_layout, self.color_format, &shaders);
-        let old_terrain = self.terrain.rebuild_pipelines(device, &self.frame_layout, self.color_format, &shaders);
-        let old_forest = self.forest.as_mut().map(|f| f.rebuild_pipelines(device, shaders.clone()));
-        match pollster::block_on(scope.pop()) {
-            None => {
-                self.sky = sky;
-                self.shaders = shaders;
-                Ok(())
-            }
-            Some(error) => {
-                self.terrain.restore_pipelines(old_terrain);
-                if let (Some(f), Some(old)) = (self.forest.as_mut(), old_forest) {
-                    f.restore_pipelines(old);
-                }
-                Err(error.to_string())
-            }
         }
     }
 
@@ -305,46 +233,6 @@ impl Renderer {
         self.settings.trees = mode;
         if let Some(f) = &mut self.forest {
             f.set_mode(device, mode, self.settings.impostor.far_mode);
-        }
-    }
-
-    fn plan_for(scene: &Scene, lightfields: usize) -> RenderPlan {
-        let hm = &scene.terrain.heightmap;
-        let chunks = &scene.terrain.chunks;
-        let mut passes = vec!["sky", "terrain"];
-        let mut omitted = Vec::new();
-        if scene.draws_trees() {
-            passes.insert(0, "shadow");
-            omitted.push("shadow pass only in frames with the sun above the horizon".to_owned());
-        } else {
-            omitted.push("no shadow pass: nothing casts shadows without trees".to_owned());
-        }
-        let streams = scene.streams_forest();
-        if !scene.draws_trees() {
-            omitted.push("no forest pass: the scenario draws no trees".into());
-        } else {
-            passes.push("forest");
-            omitted.push(format!(
-                "forest: {} placed trees and {} scattered layers within {} m, {} species as {}, {lightfields} light fields",
-                scene.trees.len(),
-                if streams { scene.forest.len() } else { 0 },
-                scene.render.forest_distance_m,
-                scene.species.len(),
-                scene.render.trees.name()
-            ));
-        }
-        RenderPlan {
-            passes,
-            omitted,
-            terrain: format!(
-                "{}×{} samples, {}×{} chunks of {} cells, {} levels of detail",
-                hm.width,
-                hm.height,
-                chunks.chunks_x,
-                chunks.chunks_y,
-                chunks.chunk_cells,
-                chunks.lod_count()
-            ),
         }
     }
 

@@ -61,18 +61,66 @@ impl ShaderSet {
         self.texts.iter().find(|(n, _)| *n == file).map(|(_, t)| t.as_str()).unwrap_or_default()
     }
 
-    /// The composed source of pipeline `name`.
+    /// The files pipeline `name` is composed of, in order.
     ///
     /// # Panics
     /// If `name` is not one of sylva's pipelines (a programming error).
+    fn parts(&self, name: &str) -> Vec<(&'static str, &str)> {
+        let file = FILES.iter().map(|(n, _)| *n).find(|n| n.strip_suffix(".wgsl") == Some(name)).filter(|_| PIPELINES.contains(&name));
+        let file = file.unwrap_or_else(|| panic!("no shader {name}"));
+        let mut files = vec!["frame.inc.wgsl"];
+        if name == "impostor" || name == "tree_mesh" {
+            files.extend(["views.inc.wgsl", "lightfield.inc.wgsl"]);
+        }
+        files.push(file);
+        files.into_iter().map(|f| (f, self.text(f))).collect()
+    }
+
+    /// The composed source of pipeline `name`: its files joined by newlines.
     pub fn source(&self, name: &str) -> String {
-        assert!(PIPELINES.contains(&name), "no shader {name}");
-        let trees = if name == "impostor" || name == "tree_mesh" {
-            format!("{}\n{}", self.text("views.inc.wgsl"), self.text("lightfield.inc.wgsl"))
-        } else {
-            String::new()
+        self.parts(name).iter().map(|(_, t)| *t).collect::<Vec<_>>().join("\n")
+    }
+
+    /// The file and line of line `line` (1-based) of pipeline `name`'s composed source.
+    pub fn locate(&self, name: &str, line: usize) -> (&'static str, usize) {
+        let mut first = 1;
+        let parts = self.parts(name);
+        for (i, (file, text)) in parts.iter().enumerate() {
+            let lines = text.matches('\n').count() + 1;
+            if line < first + lines || i + 1 == parts.len() {
+                return (file, line + 1 - first);
+            }
+            first += lines;
+        }
+        unreachable!("a pipeline has at least one file")
+    }
+
+    /// Rewrites the composed-source positions (`wgsl:LINE:COL`) in a validation message of the
+    /// pipeline it names (`label = 'NAME'`) as positions in the shader files.
+    pub fn locate_in_message(&self, message: &str) -> String {
+        let Some(name) = message.split("label = '").nth(1).and_then(|r| r.split('\'').next()).filter(|n| PIPELINES.contains(n)) else {
+            return message.to_owned();
         };
-        format!("{}\n{trees}\n{}", self.text("frame.inc.wgsl"), self.text(&format!("{name}.wgsl")))
+        let mut out = String::with_capacity(message.len());
+        let mut rest = message;
+        while let Some(at) = rest.find("wgsl:") {
+            out.push_str(&rest[..at]);
+            let after = &rest[at + 5..];
+            let digits = after.find(|c: char| !c.is_ascii_digit()).unwrap_or(after.len());
+            match after[..digits].parse::<usize>() {
+                Ok(line) if after[digits..].starts_with(':') => {
+                    let (file, file_line) = self.locate(name, line);
+                    out.push_str(&format!("{file}:{file_line}"));
+                    rest = &after[digits..];
+                }
+                _ => {
+                    out.push_str("wgsl:");
+                    rest = after;
+                }
+            }
+        }
+        out.push_str(rest);
+        out
     }
 }
 
@@ -90,4 +138,32 @@ pub fn all() -> Vec<(&'static str, String)> {
 /// The view-layout functions alone, for the compute test that checks them against the CPU.
 pub fn views_include() -> &'static str {
     FILES[1].1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn composed_lines_map_back_to_their_files() {
+        let set = ShaderSet::built_in();
+        let frame_lines = set.text("frame.inc.wgsl").matches('\n').count() + 1;
+        assert_eq!(set.locate("sky", 1), ("frame.inc.wgsl", 1));
+        assert_eq!(set.locate("sky", frame_lines), ("frame.inc.wgsl", frame_lines));
+        assert_eq!(set.locate("sky", frame_lines + 3), ("sky.wgsl", 3));
+        let source = set.source("sky");
+        let line = source.lines().position(|l| l.contains("fn fs_main(")).unwrap() + 1;
+        let in_file = set.text("sky.wgsl").lines().position(|l| l.contains("fn fs_main(")).unwrap() + 1;
+        assert_eq!(set.locate("sky", line), ("sky.wgsl", in_file));
+        let message = format!("In Device::create_shader_module, label = 'sky'\n  ┌─ wgsl:{line}:4\n{line} │ fn");
+        assert_eq!(set.locate_in_message(&message), format!("In Device::create_shader_module, label = 'sky'\n  ┌─ sky.wgsl:{in_file}:4\n{line} │ fn"));
+    }
+
+    #[test]
+    fn the_tree_pipelines_include_the_light_field_files() {
+        let set = ShaderSet::built_in();
+        let views_start = set.text("frame.inc.wgsl").matches('\n').count() + 2;
+        assert_eq!(set.locate("impostor", views_start), ("views.inc.wgsl", 1));
+        assert!(set.source("impostor").contains(set.text("lightfield.inc.wgsl")));
+    }
 }

@@ -2,8 +2,10 @@
 //! as a light field impostor reconstructed per pixel (billboard, iterative, raycast, hybrid).
 //! Pipelines are made on demand, one per mode, looked up by mode.
 
-use super::{shaders::ShaderSet, DEPTH_FORMAT};
-use crate::lightfield::bake::{model_bind_group_layout, vertex_layout, ModelBuffers};
+mod pipelines;
+
+use super::shaders::ShaderSet;
+use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
 use crate::lightfield::{textures, LightFieldBake, LightFieldTextures};
 use crate::render::FrameInput;
 use crate::scenario::{ImpostorParams, TreeMode};
@@ -134,18 +136,6 @@ pub struct ForestPass {
     shaders: Arc<ShaderSet>,
 }
 
-/// The forest's pipelines and the shaders they came from, kept while new ones are checked.
-pub struct ForestPipelines {
-    pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
-    shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
-    shaders: Arc<ShaderSet>,
-}
-
-/// Whether `far_mode` takes over distant trees drawn in `mode`.
-fn wanted_far(mode: TreeMode, far_mode: TreeMode) -> bool {
-    mode != TreeMode::Geometry && far_mode != mode && far_mode != TreeMode::Geometry
-}
-
 impl ForestPass {
     /// Uploads the scene's species (meshes, and the light fields given, one per species in
     /// order) and builds the pipeline of `mode`.
@@ -221,110 +211,6 @@ impl ForestPass {
     /// species and the pipelines stay.
     pub fn replace_species(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: &LightFieldBake) {
         self.species[k] = self.upload_species(device, queue, scene, k, Some(lightfield));
-    }
-
-    /// Builds every pipeline in use anew from `shaders`; returns the old ones, which
-    /// [`ForestPass::restore_pipelines`] puts back (the host checks for errors around this).
-    pub fn rebuild_pipelines(&mut self, device: &wgpu::Device, shaders: Arc<ShaderSet>) -> ForestPipelines {
-        let old = ForestPipelines {
-            pipelines: std::mem::take(&mut self.pipelines),
-            shadow_pipelines: std::mem::take(&mut self.shadow_pipelines),
-            shaders: std::mem::replace(&mut self.shaders, shaders),
-        };
-        self.set_mode(device, self.mode, self.far_mode);
-        old
-    }
-
-    /// Puts back pipelines [`ForestPass::rebuild_pipelines`] replaced.
-    pub fn restore_pipelines(&mut self, old: ForestPipelines) {
-        self.pipelines = old.pipelines;
-        self.shadow_pipelines = old.shadow_pipelines;
-        self.shaders = old.shaders;
-    }
-
-    /// Switches how trees are drawn, near and (impostor modes only) beyond the far distance,
-    /// building the pipelines needed the first time. A species without a light field is drawn
-    /// as geometry whatever the mode.
-    pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode, far_mode: TreeMode) {
-        self.mode = mode;
-        self.far_mode = far_mode;
-        let mut wanted = vec![(mode, Role::All)];
-        if wanted_far(mode, far_mode) {
-            wanted.extend([(mode, Role::Near), (far_mode, Role::Far)]);
-        }
-        if mode == TreeMode::Geometry || self.species.iter().any(|s| s.lightfield.is_none()) {
-            wanted.push((TreeMode::Geometry, Role::All));
-        }
-        for key in wanted {
-            if !self.pipelines.contains_key(&key) {
-                let pipeline = self.pipeline(device, key.0, key.1, false);
-                self.pipelines.insert(key, pipeline);
-            }
-        }
-        let far_shadow = if wanted_far(mode, far_mode) { Some(far_mode) } else { None };
-        for m in std::iter::once(mode).chain(far_shadow) {
-            if !self.shadow_pipelines.contains_key(&m) {
-                let pipeline = self.pipeline(device, m, Role::All, true);
-                self.shadow_pipelines.insert(m, pipeline);
-            }
-        }
-    }
-
-
-    /// `shadow`: the depth-only variant drawn from the sun into the shadow map.
-    fn pipeline(&self, device: &wgpu::Device, mode: TreeMode, role: Role, shadow: bool) -> wgpu::RenderPipeline {
-        let geometry = mode == TreeMode::Geometry;
-        let name = if geometry { "tree_mesh" } else { "impostor" };
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(name),
-            source: wgpu::ShaderSource::Wgsl(self.shaders.source(name).into()),
-        });
-        // Both read the species' light field (group 2) and uniforms (group 3): the mesh for the
-        // sun's path through its crown, so that both are lit alike.
-        let model = if geometry { Some(&self.model_layout) } else { None };
-        let layouts = [Some(&self.frame_layout), model, Some(&self.lightfield_layout), Some(&self.species_layout)];
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &layouts, immediate_size: 0 });
-        let mode_constant = [
-            ("MODE", f64::from(match mode {
-                TreeMode::Billboard => 1u32,
-                TreeMode::Iterative => 2,
-                TreeMode::Raycast => 3,
-                TreeMode::Hybrid | TreeMode::Geometry => 4,
-            })),
-            ("ROLE", f64::from(role as u32)),
-        ];
-        let options = wgpu::PipelineCompilationOptions { constants: if geometry { &[] } else { &mode_constant }, ..Default::default() };
-        let vertex_buffers = if geometry { vec![Some(vertex_layout()), Some(instance_layout())] } else { vec![Some(instance_layout())] };
-        let (vs, fs) = match (geometry, shadow) {
-            (true, false) => ("vs_scene", "fs_scene"),
-            (true, true) => ("vs_scene", "fs_shadow_mesh"),
-            (false, false) => ("vs_main", "fs_main"),
-            (false, true) => ("vs_main", "fs_shadow"),
-        };
-        let targets: &[Option<wgpu::ColorTargetState>] = if shadow { &[] } else { &[Some(self.format.into())] };
-        let (depth_format, depth_compare) = if shadow {
-            (super::shadow::SHADOW_FORMAT, wgpu::CompareFunction::Less)
-        } else {
-            (DEPTH_FORMAT, wgpu::CompareFunction::Greater)
-        };
-        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some(mode.name()),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: options.clone(), buffers: &vertex_buffers },
-            // Impostors draw the far faces of their proxy cube, so the eye may be inside it.
-            primitive: wgpu::PrimitiveState { cull_mode: if geometry { None } else { Some(wgpu::Face::Front) }, ..Default::default() },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: depth_format,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(depth_compare),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some(fs), compilation_options: options, targets }),
-            multiview_mask: None,
-            cache: None,
-        })
     }
 
     /// Uploads this frame's visible trees (of `trees`) and the reconstruction parameters;

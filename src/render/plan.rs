@@ -1,0 +1,70 @@
+//! The render plan: the passes a scene needs, in recording order, and why the others are left
+//! out. Printed and logged, so that what a frame costs can be traced to what the scene asked for.
+
+use crate::scene::Scene;
+use std::fmt;
+
+/// The passes a scene needs, in order, with why others are absent. Passes the scene does not
+/// need are not created.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RenderPlan {
+    /// Pass names in recording order; these are the names in `budget.json`.
+    pub passes: Vec<&'static str>,
+    /// One line per pass or resource left out, and why.
+    pub omitted: Vec<String>,
+    /// Terrain resources: heightmap samples, chunks, levels of detail.
+    pub terrain: String,
+}
+
+impl fmt::Display for RenderPlan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "render plan: {} | terrain {}", self.passes.join(" → "), self.terrain)?;
+        for o in &self.omitted {
+            write!(f, " | {o}")?;
+        }
+        Ok(())
+    }
+}
+
+impl RenderPlan {
+    /// The plan for `scene` with `lightfields` light fields.
+    pub(super) fn for_scene(scene: &Scene, lightfields: usize) -> RenderPlan {
+        let hm = &scene.terrain.heightmap;
+        let chunks = &scene.terrain.chunks;
+        let mut passes = vec!["sky", "terrain"];
+        let mut omitted = Vec::new();
+        if scene.draws_trees() {
+            passes.insert(0, "shadow");
+            omitted.push("shadow pass only in frames with the sun above the horizon".to_owned());
+        } else {
+            omitted.push("no shadow pass: nothing casts shadows without trees".to_owned());
+        }
+        let streams = scene.streams_forest();
+        if !scene.draws_trees() {
+            omitted.push("no forest pass: the scenario draws no trees".into());
+        } else {
+            passes.push("forest");
+            omitted.push(format!(
+                "forest: {} placed trees and {} scattered layers within {} m, {} species as {}, {lightfields} light fields",
+                scene.trees.len(),
+                if streams { scene.forest.len() } else { 0 },
+                scene.render.forest_distance_m,
+                scene.species.len(),
+                scene.render.trees.name()
+            ));
+        }
+        RenderPlan {
+            passes,
+            omitted,
+            terrain: format!(
+                "{}×{} samples, {}×{} chunks of {} cells, {} levels of detail",
+                hm.width,
+                hm.height,
+                chunks.chunks_x,
+                chunks.chunks_y,
+                chunks.chunk_cells,
+                chunks.lod_count()
+            ),
+        }
+    }
+}
