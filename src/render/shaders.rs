@@ -101,15 +101,31 @@ impl ShaderSet {
         let Some(name) = message.split("label = '").nth(1).and_then(|r| r.split('\'').next()).filter(|n| PIPELINES.contains(n)) else {
             return message.to_owned();
         };
-        let mut out = String::with_capacity(message.len());
-        let mut rest = message;
+        let mapped: Vec<String> = message.lines().map(|line| self.locate_line(name, line)).collect();
+        mapped.join("\n")
+    }
+
+    /// One line of a validation message with its `wgsl:LINE:COL` positions and its source
+    /// gutter (`123 │`) in file lines.
+    fn locate_line(&self, name: &str, line: &str) -> String {
+        let gutter = line.trim_start().split_once(" │").and_then(|(n, _)| n.parse::<usize>().ok());
+        let line = match gutter {
+            Some(n) => {
+                let at = line.find(|c: char| c.is_ascii_digit()).unwrap_or(0);
+                let width = line[at..].find(' ').unwrap_or(0);
+                format!("{}{:>width$}{}", &line[..at], self.locate(name, n).1, &line[at + width..])
+            }
+            None => line.to_owned(),
+        };
+        let mut out = String::with_capacity(line.len());
+        let mut rest = line.as_str();
         while let Some(at) = rest.find("wgsl:") {
             out.push_str(&rest[..at]);
             let after = &rest[at + 5..];
             let digits = after.find(|c: char| !c.is_ascii_digit()).unwrap_or(after.len());
             match after[..digits].parse::<usize>() {
-                Ok(line) if after[digits..].starts_with(':') => {
-                    let (file, file_line) = self.locate(name, line);
+                Ok(n) if after[digits..].starts_with(':') => {
+                    let (file, file_line) = self.locate(name, n);
                     out.push_str(&format!("{file}:{file_line}"));
                     rest = &after[digits..];
                 }
@@ -156,7 +172,7 @@ mod tests {
         let in_file = set.text("sky.wgsl").lines().position(|l| l.contains("fn fs_main(")).unwrap() + 1;
         assert_eq!(set.locate("sky", line), ("sky.wgsl", in_file));
         let message = format!("In Device::create_shader_module, label = 'sky'\n  ┌─ wgsl:{line}:4\n{line} │ fn");
-        assert_eq!(set.locate_in_message(&message), format!("In Device::create_shader_module, label = 'sky'\n  ┌─ sky.wgsl:{in_file}:4\n{line} │ fn"));
+        assert_eq!(set.locate_in_message(&message), format!("In Device::create_shader_module, label = 'sky'\n  ┌─ sky.wgsl:{in_file}:4\n{in_file:>w$} │ fn", w = line.to_string().len()));
     }
 
     #[test]
