@@ -79,6 +79,12 @@ pub enum Command {
         /// How trees are drawn, as for `fly` (the panel switches it too).
         #[arg(long, value_parser = TreeMode::parse)]
         trees: Option<TreeMode>,
+        /// Flythrough time to start at, seconds.
+        #[arg(long, default_value_t = 0.0, value_parser = parse_time)]
+        time: f64,
+        /// Start with the flythrough paused.
+        #[arg(long)]
+        paused: bool,
         /// Quit after this many frames.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         frames: Option<u64>,
@@ -189,6 +195,14 @@ fn parse_seconds(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|e| format!("{s:?} is not a number of seconds: {e}"))?;
     if !(v.is_finite() && v > 0.0 && v <= 1e7) {
         return Err(format!("must be a number of seconds in (0, 10000000], got {s}"));
+    }
+    Ok(v)
+}
+
+fn parse_time(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{s:?} is not a number of seconds: {e}"))?;
+    if !(v.is_finite() && (0.0..=1e7).contains(&v)) {
+        return Err(format!("must be a number of seconds in [0, 10000000], got {s}"));
     }
     Ok(v)
 }

@@ -135,7 +135,9 @@ fn the_viewer_reloads_scenario_and_shaders_and_keeps_running() {
     for name in sylva::render::ShaderSet::file_names() {
         std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders").join(name), shaders.join(name)).unwrap();
     }
-    let mut child = view(&x, &dir, &["--size", "640x360", "--exit-after", "45", "--no-vsync", "--shaders", "shaders"]);
+    // What the user set: a tree mode, a time, paused. Reloads must leave all of it alone.
+    let args = ["--size", "640x360", "--exit-after", "45", "--no-vsync", "--shaders", "shaders", "--trees", "billboard", "--time", "1.5", "--paused"];
+    let mut child = view(&x, &dir, &args);
     let lines = lines_of(&mut child);
     let mut log = Vec::new();
     expect(&lines, &mut log, "adapter: ");
@@ -154,9 +156,12 @@ fn the_viewer_reloads_scenario_and_shaders_and_keeps_running() {
     std::fs::write(&scenario, text.replace("density_per_ha: 6.0", "density_per_ha: 6.0,,")).unwrap();
     let line = expect(&lines, &mut log, "scenario reload");
     assert!(line.starts_with("scenario reload failed") && line.contains("scene.ron:"), "{line}");
-    std::fs::write(&scenario, text.replace("09:00:00Z", "17:00:00Z")).unwrap();
+    // A sun edit, and the scenario's own tree mode changed: the user's pick stays.
+    std::fs::write(&scenario, text.replace("09:00:00Z", "17:00:00Z").replace("draw_distance_m: 1500.0)", "draw_distance_m: 1500.0, trees: Raycast)")).unwrap();
     let line = expect(&lines, &mut log, "scenario reload");
     assert!(line.starts_with("scenario reload ok: rebuilt uniforms"), "{line}");
+    let kept = expect(&lines, &mut log, "kept: ");
+    assert!(kept.contains("flythrough camera") && kept.contains("time 1.50 s paused") && kept.contains("trees billboard"), "{kept}");
     let status = finish(child, &mut log, &lines);
     assert!(status.success(), "exit {status}; stdout:\n{}", log.join("\n"));
     assert!(log.iter().any(|l| l.starts_with("viewer: ")), "{}", log.join("\n"));

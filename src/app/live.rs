@@ -102,6 +102,8 @@ impl LiveScene {
         let changes = Changes::between(&self.scenario, &new, touched);
         let rebuilt = changes.rebuilt(&new);
         if changes.is_empty() {
+            // Only comments, layout or the name changed.
+            self.scene.name = new.name.clone();
             self.scenario = new;
             return Ok(Reloaded { rebuilt, ms: ms(start) });
         }
@@ -110,7 +112,10 @@ impl LiveScene {
             check_view_count(ctx, ViewLayout { n: new.lightfield.views_n })?;
         }
         self.scene.apply(&new, &changes).map_err(|source| LoadError::Scene { path: self.path.clone(), source })?;
-        if self.scene.draws_trees() {
+        if !self.scene.draws_trees() {
+            // Cooked again, all of them, when trees are drawn again.
+            self.lightfields.clear();
+        } else {
             let count = self.scene.species.len();
             if changes.species_list || self.lightfields.len() != count {
                 self.lightfields = (0..count).map(|k| self.cook(ctx, k)).collect();

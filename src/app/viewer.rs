@@ -23,6 +23,10 @@ pub struct ViewOptions {
     pub size: Option<(u32, u32)>,
     /// How trees are drawn, overriding the scenario's.
     pub trees: Option<TreeMode>,
+    /// Flythrough time to start at, seconds.
+    pub start_time_s: f64,
+    /// Start with the flythrough paused.
+    pub paused: bool,
     /// Quit after this many frames.
     pub frames: Option<u64>,
     /// Quit after this long.

@@ -2,7 +2,7 @@
 //! watcher, the camera and the panel, and what one frame does with them (apply saved files,
 //! move the camera, draw the scene and the panel, time it).
 
-use super::free_camera::{FlyInput, ViewerCamera};
+use super::free_camera::{CameraMode, FlyInput, ViewerCamera};
 use super::live::{LiveScene, LoadError};
 use super::viewer::{ViewError, ViewOptions, ViewSummary};
 use super::viewer_panel::{self, PanelState, ReloadStatus};
@@ -90,7 +90,7 @@ impl Session {
         };
         let timer = GpuTimer::new(&gpu.ctx.device, &gpu.ctx.queue);
         Ok(Session {
-            camera: ViewerCamera::new(scene.camera.at(0.0)),
+            camera: ViewerCamera { time_s: opts.start_time_s, playing: !opts.paused, ..ViewerCamera::new(scene.camera.at(opts.start_time_s)) },
             gpu,
             renderer,
             watcher,
@@ -150,10 +150,32 @@ impl Session {
             }
             Err(e) => ReloadStatus { what: "scenario", ok: false, text: e.describe(), ms: start.elapsed().as_secs_f64() * 1e3, at: Instant::now() },
         };
+        let ok = status.ok;
         self.report(status);
+        if ok {
+            println!("kept: {}", self.kept());
+        }
         if let Err(e) = self.watcher.watch_files(&self.live.files()) {
             tracing::warn!("{e}");
         }
+    }
+
+    /// What the user set that a reload leaves alone, in words (logged after each reload).
+    fn kept(&self) -> String {
+        let c = &self.camera;
+        let p = c.pose(self.live.scene.camera.at(c.time_s));
+        format!(
+            "{} camera at ({:.1}, {:.1}, {:.1}) heading {:.1}°, time {:.2} s {}, trees {}, sun shift {:.0} s",
+            if c.mode == CameraMode::Free { "free" } else { "flythrough" },
+            p.position.x,
+            p.position.y,
+            p.position.z,
+            p.heading_deg,
+            c.time_s,
+            if c.playing { "playing" } else { "paused" },
+            self.renderer.tree_mode().name(),
+            self.panel.sun_shift_s
+        )
     }
 
     fn report(&mut self, status: ReloadStatus) {
