@@ -76,6 +76,8 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, camera: &mut ViewerCamera
     let mut actions = PanelActions::default();
     ui.heading(format!("sylva: {}", state.scenario));
     ui.label(format!("adapter: {}", state.adapter));
+    // First, so that a failed save is seen at once.
+    reload_status(ui, state.last_reload.as_ref());
     ui.separator();
     frame_times(ui, state);
     ui.separator();
@@ -121,8 +123,6 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, camera: &mut ViewerCamera
         state.sun_shift_s = shift * per;
     }
     ui.label(format!("sun: elevation {:.1}°, azimuth {:.1}°", state.sun_deg.0, state.sun_deg.1));
-    ui.separator();
-    reload_status(ui, state.last_reload.as_ref());
     actions
 }
 
@@ -135,16 +135,20 @@ fn frame_times(ui: &mut egui::Ui, state: &PanelState) {
     let (response, painter) = ui.allocate_painter(egui::vec2(width, 90.0), egui::Sense::hover());
     let rect = response.rect;
     painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
-    // The scale holds the budget line and the slowest frame shown.
-    let top = state.frame_ms.iter().copied().fold(2.0 * state.budget_ms, f64::max);
-    let y = |ms: f64| rect.bottom() - (ms / top) as f32 * rect.height();
+    // The scale holds the budget line and all but the rarest spikes (those are clipped), so
+    // that one slow frame, such as the first, does not flatten the rest.
+    let mut sorted: Vec<f64> = state.frame_ms.iter().copied().collect();
+    sorted.sort_by(f64::total_cmp);
+    let typical = if sorted.is_empty() { 0.0 } else { crate::budget::percentile(&sorted, 95.0) };
+    let top = (1.25 * typical).max(2.0 * state.budget_ms);
+    let y = |ms: f64| rect.bottom() - (ms.min(top) / top) as f32 * rect.height();
     let budget_y = y(state.budget_ms);
     painter.line_segment([egui::pos2(rect.left(), budget_y), egui::pos2(rect.right(), budget_y)], egui::Stroke::new(1.0, egui::Color32::from_rgb(220, 80, 60)));
     painter.text(egui::pos2(rect.left() + 2.0, budget_y - 2.0), egui::Align2::LEFT_BOTTOM, format!("{:.2} ms", state.budget_ms), egui::FontId::monospace(10.0), egui::Color32::from_rgb(220, 80, 60));
     let dx = rect.width() / GRAPH_FRAMES as f32;
     let points: Vec<egui::Pos2> = state.frame_ms.iter().enumerate().map(|(i, &ms)| egui::pos2(rect.left() + i as f32 * dx, y(ms))).collect();
     painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, egui::Color32::from_rgb(120, 200, 120))));
-    painter.text(egui::pos2(rect.left() + 2.0, rect.top() + 2.0), egui::Align2::LEFT_TOP, format!("{top:.0} ms"), egui::FontId::monospace(10.0), egui::Color32::GRAY);
+    painter.text(egui::pos2(rect.right() - 2.0, rect.top() + 2.0), egui::Align2::RIGHT_TOP, format!("{top:.0} ms"), egui::FontId::monospace(10.0), egui::Color32::GRAY);
     if state.pass_ms.is_empty() {
         ui.small("GPU pass times: the adapter has no timestamp queries");
     } else {
@@ -163,6 +167,6 @@ fn reload_status(ui: &mut egui::Ui, status: Option<&ReloadStatus>) {
     };
     let ago = s.at.elapsed().as_secs_f64();
     let (colour, verdict) = if s.ok { (egui::Color32::from_rgb(120, 200, 120), "applied") } else { (egui::Color32::from_rgb(230, 90, 70), "failed, the last good one stays") };
-    ui.colored_label(colour, format!("{} reload {verdict} ({:.0} ms, {ago:.0} s ago)", s.what, s.ms));
+    ui.colored_label(colour, format!("{} reload {verdict} ({:.1} ms, {ago:.0} s ago)", s.what, s.ms));
     ui.add(egui::Label::new(egui::RichText::new(&s.text).monospace().color(colour)).wrap());
 }
