@@ -188,7 +188,7 @@ mod tests {
     #[test]
     fn a_rewritten_heightmap_counts_as_a_terrain_edit() {
         let s = scenario(|s| s.to_owned());
-        let c = Changes::between(&s, &s, &[s.terrain.heightmap.clone()]);
+        let c = Changes::between(&s, &s, std::slice::from_ref(&s.terrain.heightmap));
         assert_eq!(c, Changes { terrain: true, scatter: true, placed_trees: true, ..Default::default() });
         let c = Changes::between(&s, &s, &[PathBuf::from("elsewhere.png")]);
         assert!(c.is_empty());

@@ -48,7 +48,7 @@ impl Session {
     pub(super) fn start(scenario: &Path, opts: &ViewOptions, event_loop: &ActiveEventLoop) -> Result<Session, ViewError> {
         let size = match opts.size {
             Some(s) => s,
-            None => crate::scenario::load_file(&scenario).map_err(LoadError::from)?.render.size,
+            None => crate::scenario::load_file(scenario).map_err(LoadError::from)?.render.size,
         };
         let attributes = winit::window::Window::default_attributes()
             .with_title(format!("sylva: {}", scenario.display()))
@@ -60,7 +60,7 @@ impl Session {
         // Watch before loading, so that a save during the first load is not missed.
         let mut watcher = FileWatcher::new()?;
         watcher.watch_files(&[scenario.to_owned()])?;
-        let live = LiveScene::load(&gpu.ctx, &scenario, opts.cache_dir.clone())?;
+        let live = LiveScene::load(&gpu.ctx, scenario, opts.cache_dir.clone())?;
         watcher.watch_files(&live.files())?;
         let mut renderer = Renderer::new(&gpu.ctx.device, &gpu.ctx.queue, &live.scene, &live.lightfields, gpu.format());
         if let Some(dir) = &opts.shader_dir {

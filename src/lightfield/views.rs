@@ -178,7 +178,7 @@ mod tests {
         ];
         for k in 0..2000 {
             let (a, b) = (k as f64 * 0.618_034, k as f64 * 0.414_213);
-            out.push(DVec3::new((a * 6.283).cos() * (b * 3.1).sin(), (a * 6.283).sin() * (b * 3.1).sin(), (b * 3.1).cos()));
+            out.push(DVec3::new((a * std::f64::consts::TAU).cos() * (b * 3.1).sin(), (a * std::f64::consts::TAU).sin() * (b * 3.1).sin(), (b * 3.1).cos()));
         }
         out
     }
