@@ -96,16 +96,15 @@ impl Changes {
 }
 
 /// The mesh file of species `k`, if it has one.
-fn mesh_path(scenario: &Scenario, k: usize) -> Option<&Path> {
+pub fn mesh_path(scenario: &Scenario, k: usize) -> Option<&Path> {
     match &scenario.species[k].model {
         ModelDesc::Mesh { path, .. } => Some(path),
         ModelDesc::Procedural(_) => None,
     }
 }
 
-/// Every file a loaded scenario depends on: the scenario itself, its heightmap, masks and
-/// meshes (with an OBJ's material library and textures when they sit beside it under the
-/// mesh's stem, which the watcher cannot know otherwise).
+/// Every file a loaded scenario names: the scenario itself, its heightmap, masks and meshes
+/// (a mesh's own materials and textures are listed by `forest::obj::companion_files`).
 pub fn referenced_files(scenario_path: &Path, scenario: &Scenario) -> Vec<PathBuf> {
     let mut files = vec![scenario_path.to_owned(), scenario.terrain.heightmap.clone()];
     files.extend(scenario.forest.iter().filter_map(|l| l.mask.clone()));
@@ -192,6 +191,21 @@ mod tests {
         assert_eq!(c, Changes { terrain: true, scatter: true, placed_trees: true, ..Default::default() });
         let c = Changes::between(&s, &s, &[PathBuf::from("elsewhere.png")]);
         assert!(c.is_empty());
+    }
+
+    #[test]
+    fn a_rewritten_mesh_rebakes_its_species_and_a_rewritten_mask_rescatters() {
+        let edit = |s: &str| {
+            s.replace("model: Procedural((crown: Conifer, seed: 2))", "model: Mesh(path: \"spruce.obj\")")
+                .replace("density_per_ha: 100.0)", "density_per_ha: 100.0, mask: Some(\"mask.png\"))")
+        };
+        let s = scenario(edit);
+        let c = Changes::between(&s, &s, &[PathBuf::from("spruce.obj")]);
+        assert_eq!(c, Changes { species: vec![1], ..Default::default() });
+        let c = Changes::between(&s, &s, &[PathBuf::from("mask.png")]);
+        assert_eq!(c, Changes { scatter: true, ..Default::default() });
+        let files = referenced_files(Path::new("test.ron"), &s);
+        assert_eq!(files, ["h.png", "mask.png", "spruce.obj", "test.ron"].map(PathBuf::from));
     }
 
     #[test]

@@ -44,6 +44,9 @@ pub struct Species {
     pub name: String,
     /// Triangles, texture and self-occlusion.
     pub model: TreeModel,
+    /// Files the model is read from besides the scenario's own reference (an OBJ's material
+    /// libraries and textures), for the watcher.
+    pub companion_files: Vec<std::path::PathBuf>,
 }
 
 /// One tree in the world.
@@ -190,7 +193,11 @@ impl Scene {
 fn build_species(scenario: &Scenario, k: usize) -> Result<Species, SceneError> {
     let s = &scenario.species[k];
     let model = forest::build_model(s).map_err(|source| SceneError::Model { index: k, source })?;
-    Ok(Species { name: s.name.clone(), model })
+    let companion_files = match &s.model {
+        crate::scenario::ModelDesc::Mesh { path, .. } => forest::obj::companion_files(path),
+        crate::scenario::ModelDesc::Procedural(_) => Vec::new(),
+    };
+    Ok(Species { name: s.name.clone(), model, companion_files })
 }
 
 /// The trees the scenario places one by one, standing on `terrain`.

@@ -138,3 +138,32 @@ fn shaders_that_fail_validation_keep_the_old_pipelines() {
     assert_eq!(&corner.0[..3], &[0, 0, 0], "the sky at the top of the frame is now black");
     assert!(before.get_pixel(SIZE.0 / 2, 0).0[2] > 100, "it was blue before");
 }
+
+#[test]
+fn a_texture_edit_rebakes_the_species_that_uses_it() {
+    let ctx = gpu();
+    let scenario = scratch_scene("texture");
+    let dir = scenario.parent().unwrap().to_owned();
+    let texture = |rgb: [u8; 3]| image::RgbaImage::from_pixel(4, 4, image::Rgba([rgb[0], rgb[1], rgb[2], 255])).save(dir.join("card.png")).unwrap();
+    texture([200, 40, 40]);
+    std::fs::write(dir.join("card.mtl"), "newmtl card\nKd 1 1 1\nmap_Kd card.png\n").unwrap();
+    // Two crossed textured cards, 1 wide and 2 tall: a crude tree seen from any side.
+    let obj = "mtllib card.mtl\nv -0.5 0 0\nv 0.5 0 0\nv 0.5 0 2\nv -0.5 0 2\nv 0 -0.5 0\nv 0 0.5 0\nv 0 0.5 2\nv 0 -0.5 2\n\
+               vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nusemtl card\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\nf 5/1 6/2 7/3\nf 5/1 7/3 8/4\n";
+    std::fs::write(dir.join("card.obj"), obj).unwrap();
+    let text = std::fs::read_to_string(&scenario).unwrap();
+    let text = text
+        .replace("species: [", "species: [\n        (name: \"card\", height_m: 14.0, model: Mesh(path: \"card.obj\", up_axis: Z)),")
+        .replace("lightfield:", "trees: [(species: \"card\", position: (300.0, 170.0))],\n    lightfield:");
+    std::fs::write(&scenario, text).unwrap();
+    let mut live = LiveScene::load(ctx, &scenario, Some(cache())).unwrap();
+    assert!(live.files().contains(&dir.join("card.png")), "the texture is watched: {:?}", live.files());
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &live.scene, &live.lightfields, COLOR_FORMAT);
+    let before = render_preview(ctx, &mut renderer, &live.scene, SIZE, 0);
+    texture([40, 40, 200]);
+    let done = live.reload(ctx, &mut renderer, &[dir.join("card.png")]).unwrap();
+    assert_eq!(done.rebuilt, ["bake card"]);
+    let after = render_preview(ctx, &mut renderer, &live.scene, SIZE, 0);
+    assert!(after != before, "the new texture shows");
+    assert!(after == fresh_render(&scenario), "the reloaded scene draws what a fresh one draws");
+}

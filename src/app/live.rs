@@ -89,9 +89,25 @@ impl LiveScene {
         bake
     }
 
-    /// The files the scene is built from: the scenario and what it references.
+    /// The files the scene is built from: the scenario, what it references, and the meshes'
+    /// materials and textures.
     pub fn files(&self) -> Vec<PathBuf> {
-        referenced_files(&self.path, &self.scenario)
+        let mut files = referenced_files(&self.path, &self.scenario);
+        files.extend(self.scene.species.iter().flat_map(|s| s.companion_files.iter().cloned()));
+        files
+    }
+
+    /// `touched` with the mesh of every species one of whose companion files was touched: a
+    /// material or texture edit is an edit of its mesh.
+    fn as_referenced(&self, touched: &[PathBuf]) -> Vec<PathBuf> {
+        let mut out = touched.to_vec();
+        for (k, species) in self.scene.species.iter().enumerate() {
+            let hit = species.companion_files.iter().any(|c| touched.iter().any(|t| crate::reload::same_file(t, c)));
+            if let Some(mesh) = crate::reload::mesh_path(&self.scenario, k).filter(|_| hit) {
+                out.push(mesh.to_owned());
+            }
+        }
+        out
     }
 
     /// Loads the scenario file again and applies what changed to the scene and `renderer`;
@@ -99,7 +115,7 @@ impl LiveScene {
     pub fn reload(&mut self, ctx: &GpuContext, renderer: &mut Renderer, touched: &[PathBuf]) -> Result<Reloaded, LoadError> {
         let start = Instant::now();
         let new = scenario::load_file(&self.path)?;
-        let changes = Changes::between(&self.scenario, &new, touched);
+        let changes = Changes::between(&self.scenario, &new, &self.as_referenced(touched));
         let rebuilt = changes.rebuilt(&new);
         if changes.is_empty() {
             // Only comments, layout or the name changed.

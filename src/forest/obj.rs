@@ -75,6 +75,29 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
     Ok(model)
 }
 
+/// The files an OBJ draws on besides itself: its material libraries (`mtllib`) and their
+/// diffuse textures (`map_Kd`), resolved as [`load_obj`] resolves them (against the OBJ's
+/// folder). Files that cannot be read are listed but not looked into: a watcher should still
+/// see them appear.
+pub fn companion_files(obj: &Path) -> Vec<PathBuf> {
+    let dir = obj.parent().unwrap_or(Path::new("."));
+    let names = |file: &Path, keyword: &str| -> Vec<PathBuf> {
+        let bytes = std::fs::read(file).unwrap_or_default();
+        bytes
+            .split(|&b| b == b'\n')
+            .filter_map(|line| {
+                let line = String::from_utf8_lossy(line);
+                let rest = line.trim().strip_prefix(keyword)?;
+                // A keyword followed by a name (not a longer keyword such as `map_Kd_x`).
+                rest.starts_with(char::is_whitespace).then(|| dir.join(rest.trim()))
+            })
+            .collect()
+    };
+    let libraries = names(obj, "mtllib");
+    let textures: Vec<PathBuf> = libraries.iter().flat_map(|mtl| names(mtl, "map_Kd")).collect();
+    libraries.into_iter().chain(textures).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,12 +124,20 @@ mod tests {
         )
         .unwrap();
         let m = load_obj(&dir.join("card.obj"), UpAxis::Z, Vec3::ONE).unwrap();
+        assert_eq!(companion_files(&dir.join("card.obj")), [dir.join("card.mtl"), dir.join("leaf.png")]);
         std::fs::remove_dir_all(&dir).ok();
         assert_eq!(m.texture.dimensions(), (4, 2));
         assert_eq!(m.triangle_count(), 2);
         let textured: Vec<_> = m.vertices.iter().filter(|v| v.textured > 0.5).collect();
         assert!(!textured.is_empty() && textured.iter().all(|v| v.albedo == [0.5, 0.8, 0.2]));
         assert!(m.vertices.iter().any(|v| v.textured < 0.5 && v.albedo == [0.3, 0.2, 0.1]));
+    }
+
+    #[test]
+    fn a_mesh_without_materials_has_no_companions() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/bunny_public_domain.obj");
+        assert!(companion_files(&path).is_empty());
+        assert!(companion_files(Path::new("no/such.obj")).is_empty());
     }
 
     #[test]
