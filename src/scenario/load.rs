@@ -161,6 +161,20 @@ fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), 
             return Err(invalid_at(&format!("\"{}\"", layer.species), earlier, format!("forest[{k}].species"), format!("no species named {:?}", layer.species)));
         }
     }
+    let streamed = streamed_trees(scenario);
+    if streamed > super::MAX_STREAMED_TREES {
+        // Point at the distance if the scenario sets it, else at the forest.
+        let (needle, field) = match locate_word(text, "forest_distance_m") {
+            Some(_) => ("forest_distance_m", "render.forest_distance_m"),
+            None => ("forest:", "forest"),
+        };
+        return Err(invalid(needle, field.into(), format!(
+            "the forest around the camera would hold up to {streamed:.0} trees ({:.0} m of forest distance at {:.0} trees/ha in all), more than the {} sylva streams: lower forest_distance_m or the densities",
+            scenario.render.forest_distance_m,
+            scenario.forest.iter().map(|l| l.density_per_ha).sum::<f64>(),
+            super::MAX_STREAMED_TREES
+        )));
+    }
     let lf = &scenario.lightfield;
     let views = u64::from(2 * lf.views_n * (lf.views_n + 1) + 1);
     let texels = views * u64::from(lf.view_resolution).pow(2);
@@ -171,6 +185,19 @@ fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), 
         )));
     }
     Ok(())
+}
+
+/// The most scattered trees the tile cache can hold at once: the densities over the area of
+/// the tiles kept (within 1.5× the forest distance, plus a tile diagonal), at most the terrain.
+fn streamed_trees(scenario: &Scenario) -> f64 {
+    let distance = scenario.render.forest_distance_m;
+    if distance <= 0.0 || scenario.forest.is_empty() {
+        return 0.0;
+    }
+    let kept = 1.5 * distance + crate::forest::scatter::TILE_M * std::f64::consts::SQRT_2;
+    let (w, h) = scenario.terrain.size_m;
+    let area_m2 = (std::f64::consts::PI * kept * kept).min(w * h);
+    scenario.forest.iter().map(|l| l.density_per_ha / 10_000.0).sum::<f64>() * area_m2
 }
 
 /// 1-based line and column of the first occurrence of `word` in `text` outside `//` comments.

@@ -51,6 +51,9 @@ pub struct Scenario {
 pub const MAX_SPECIES: usize = 64;
 /// Most trees a scenario may place one by one.
 pub const MAX_TREES: usize = 100_000;
+/// Most scattered trees the forest may hold around the camera at once (tiles within 1.5× the
+/// forest distance stay in memory): 2 Mi trees are about 128 MiB.
+pub const MAX_STREAMED_TREES: f64 = 2_000_000.0;
 /// Most texels the light fields of one species may hold (views × resolution², 32 Mi: 256 MiB
 /// of colour and depth).
 pub const MAX_LIGHTFIELD_TEXELS: u64 = 32 << 20;
