@@ -287,3 +287,34 @@ fn trees_cast_shadows_on_the_terrain_away_from_the_sun() {
     }
     assert!(north < 0.8 * south, "shadowed ground north of the tree ({north:.0}) against sunlit ground south ({south:.0})");
 }
+
+#[test]
+fn a_viewport_draws_the_same_picture_in_its_rectangle_and_leaves_the_rest_alone() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/grove.ron");
+    let scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
+    let ctx = gpu();
+    let lightfields = lightfields(&scene);
+    let input = scene.frame_input(0);
+    let draw = |size: (u32, u32), viewport: Option<[u32; 4]>| {
+        let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields, COLOR_FORMAT);
+        let target = HeadlessTarget::new(&ctx.device, size);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        target.clear(&mut encoder);
+        renderer.render(&ctx.queue, &mut encoder, &scene, &input, &sylva::RenderTargets { viewport, ..target.targets() }, None);
+        target.copy_to_readback(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+        target.read_image(&ctx.device)
+    };
+    let alone = draw((128, 72), None);
+    let beside = draw((256, 72), Some([128, 0, 128, 72]));
+    let right = image::imageops::crop_imm(&beside, 128, 0, 128, 72).to_image();
+    let (d, diff_img) = diff(&right, &alone);
+    let worst = d.iter().copied().max().unwrap_or(0);
+    if worst > 2 {
+        right.save(out_dir().join("viewport-actual.png")).unwrap();
+        diff_img.save(out_dir().join("viewport-diff.png")).unwrap();
+    }
+    assert!(worst <= 2, "the viewport's picture differs from the picture alone by up to {worst} levels");
+    let left = image::imageops::crop_imm(&beside, 0, 0, 128, 72).to_image();
+    assert!(left.pixels().all(|p| p.0 == [0, 0, 0, 0]), "outside the viewport the target keeps its contents");
+}

@@ -63,7 +63,7 @@ impl HeadlessTarget {
 
     /// The targets to render into.
     pub fn targets(&self) -> RenderTargets<'_> {
-        RenderTargets { color: &self.color_view, depth: &self.depth_view, size: self.size }
+        RenderTargets { color: &self.color_view, depth: &self.depth_view, size: self.size, viewport: None }
     }
 
     /// Records the copy of the colour target into the read-back buffer.

@@ -39,6 +39,8 @@ pub(super) struct Session {
     pub(super) trees_total: u64,
     /// Whether the panel is shown (Tab hides it, to see the whole frame).
     pub(super) show_panel: bool,
+    /// The panel's width in the last frame, pixels: the view starts right of it.
+    pub(super) panel_px: u32,
     /// Files of the reload applied this frame, to time the save to the frame that shows it.
     pub(super) reloaded: Vec<PathBuf>,
 }
@@ -106,6 +108,7 @@ impl Session {
             trees_total: 0,
             reloaded: Vec::new(),
             show_panel: true,
+            panel_px: 0,
             live,
         })
     }
@@ -217,7 +220,10 @@ impl Session {
         if let Some(t) = self.timer.as_mut() {
             t.begin_frame();
         }
-        let targets = RenderTargets { color: &frame.color, depth: self.gpu.depth(), size: self.gpu.size() };
+        // The view takes the window right of the panel (as wide as last frame's panel).
+        let (w, h) = self.gpu.size();
+        let viewport = (self.show_panel && self.panel_px > 0 && self.panel_px + 64 < w).then(|| [self.panel_px, 0, w - self.panel_px, h]);
+        let targets = RenderTargets { color: &frame.color, depth: self.gpu.depth(), size: (w, h), viewport };
         let stats = self.renderer.render(queue, &mut encoder, &self.live.scene, &frame_input, &targets, self.timer.as_mut());
         if let Some(t) = self.timer.as_ref() {
             t.resolve(&mut encoder);
@@ -226,13 +232,16 @@ impl Session {
         self.panel.tree_mode = self.renderer.tree_mode();
         let mut actions = Default::default();
         let (panel, camera, show) = (&mut self.panel, &mut self.camera, self.show_panel);
+        let mut panel_right = 0.0;
         self.gpu.paint_ui(&mut encoder, &frame, |ui| {
             if show {
-                egui::Panel::left("sylva").default_size(300.0).show(ui, |ui| {
+                let shown = egui::Panel::left("sylva").default_size(300.0).show(ui, |ui| {
                     egui::ScrollArea::vertical().show(ui, |ui| actions = viewer_panel::show(ui, panel, camera, duration));
                 });
+                panel_right = shown.response.rect.right();
             }
         });
+        self.panel_px = (panel_right * self.gpu.egui.pixels_per_point()).ceil() as u32;
         let copy = if keep { self.gpu.copy_frame(&mut encoder, &frame) } else { None };
         self.gpu.ctx.queue.submit([encoder.finish()]);
         let shot = copy.map(|(buffer, row)| self.gpu.read_copy(&buffer, row));

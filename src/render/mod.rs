@@ -51,34 +51,55 @@ pub struct RenderTargets<'a> {
     pub depth: &'a wgpu::TextureView,
     /// Size of both, pixels.
     pub size: (u32, u32),
+    /// The rectangle to draw in, pixels (x, y from the top left, width, height), inside
+    /// `size`; `None`: all of it. Hosts with several views in one frame, or a panel beside
+    /// the view, draw each view in its own rectangle.
+    pub viewport: Option<[u32; 4]>,
 }
 
-/// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`).
+impl RenderTargets<'_> {
+    /// The size of the picture drawn: the viewport's, or the targets'.
+    pub fn view_size(&self) -> (u32, u32) {
+        self.viewport.map_or(self.size, |[_, _, w, h]| (w, h))
+    }
+
+    /// Limits `pass` to the viewport, if there is one.
+    fn restrict(&self, pass: &mut wgpu::RenderPass<'_>) {
+        if let Some([x, y, w, h]) = self.viewport {
+            pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
+            pass.set_scissor_rect(x, y, w, h);
+        }
+    }
+}
+
+/// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`), in
+/// the viewport.
 fn begin_scene_pass<'e>(
     encoder: &'e mut wgpu::CommandEncoder,
     label: &str,
-    color: &wgpu::TextureView,
-    depth: &wgpu::TextureView,
+    targets: &RenderTargets<'_>,
     depth_load: wgpu::LoadOp<f32>,
     timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
 ) -> wgpu::RenderPass<'e> {
-    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+    let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
         label: Some(label),
         color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-            view: color,
+            view: targets.color,
             depth_slice: None,
             resolve_target: None,
             ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
         })],
         depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-            view: depth,
+            view: targets.depth,
             depth_ops: Some(wgpu::Operations { load: depth_load, store: wgpu::StoreOp::Store }),
             stencil_ops: None,
         }),
         timestamp_writes,
         occlusion_query_set: None,
         multiview_mask: None,
-    })
+    });
+    targets.restrict(&mut pass);
+    pass
 }
 
 /// What a frame drew.
@@ -262,9 +283,10 @@ impl Renderer {
     ) -> FrameStats {
         // Shadows need trees to cast them and a sun to cast them with: otherwise no shadow pass.
         let shadows = scene.draws_trees() && crate::lighting::lighting(&input.sun).sun_irradiance.max_element() > 0.0;
-        self.write_frame_uniforms(queue, scene, input, targets.size, shadows);
-        let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, targets.size);
-        let trees_drawn = self.prepare_forest(queue, scene, input, targets.size);
+        let size = targets.view_size();
+        self.write_frame_uniforms(queue, scene, input, size, shadows);
+        let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, size);
+        let trees_drawn = self.prepare_forest(queue, scene, input, size);
         if shadows {
             for (k, name) in ["shadow", "shadow_far"].into_iter().enumerate() {
                 let writes = timer.as_deref_mut().map(|t| t.pass(name));
@@ -287,12 +309,12 @@ impl Renderer {
             }
         }
         let sky_writes = timer.as_deref_mut().map(|t| t.pass("sky"));
-        self.sky.record(encoder, targets.color, &self.frame_bind_group, sky_writes);
+        self.sky.record(encoder, targets, &self.frame_bind_group, sky_writes);
         let terrain_writes = timer.as_deref_mut().map(|t| t.pass("terrain"));
-        self.terrain.record(encoder, targets.color, targets.depth, &self.frame_bind_group, terrain_writes);
+        self.terrain.record(encoder, targets, &self.frame_bind_group, terrain_writes);
         if let Some(forest) = &self.forest {
             let writes = timer.as_deref_mut().map(|t| t.pass("forest"));
-            forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, writes);
+            forest.record(encoder, targets, &self.frame_bind_group, writes);
         }
         FrameStats { terrain, trees_drawn }
     }
@@ -310,11 +332,11 @@ impl Renderer {
         timer: Option<&mut GpuTimer>,
     ) -> u64 {
         // The trees alone carry no shadows: nothing else is drawn to cast them.
-        self.write_frame_uniforms(queue, scene, input, targets.size, false);
-        let drawn = self.prepare_forest(queue, scene, input, targets.size);
+        self.write_frame_uniforms(queue, scene, input, targets.view_size(), false);
+        let drawn = self.prepare_forest(queue, scene, input, targets.view_size());
         if let Some(forest) = &self.forest {
             let writes = timer.map(|t| t.pass("forest"));
-            forest.record(encoder, targets.color, targets.depth, &self.frame_bind_group, writes);
+            forest.record(encoder, targets, &self.frame_bind_group, writes);
         }
         drawn
     }

@@ -43,27 +43,29 @@ impl SkyPass {
         SkyPass { pipeline }
     }
 
-    /// Records the pass into `encoder`, clearing `color`.
+    /// Records the pass into `encoder`: the sky over the whole viewport. Without a viewport
+    /// the colour target is cleared first; with one, what lies outside it is left alone.
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        color: &wgpu::TextureView,
+        targets: &super::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
         timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
     ) {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("sky"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: color,
+                view: targets.color,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                ops: wgpu::Operations { load: if targets.viewport.is_some() { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::BLACK) }, store: wgpu::StoreOp::Store },
             })],
             depth_stencil_attachment: None,
             timestamp_writes,
             occlusion_query_set: None,
             multiview_mask: None,
         });
+        targets.restrict(&mut pass);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.draw(0..3, 0..1);

@@ -294,13 +294,12 @@ impl TerrainPass {
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        color: &wgpu::TextureView,
-        depth: &wgpu::TextureView,
+        targets: &super::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
         timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
     ) {
         // Reversed Z: depth clears to 0, infinitely far.
-        let mut pass = super::begin_scene_pass(encoder, "terrain", color, depth, wgpu::LoadOp::Clear(0.0), timestamp_writes);
+        let mut pass = super::begin_scene_pass(encoder, "terrain", targets, wgpu::LoadOp::Clear(0.0), timestamp_writes);
         self.draw_chunks(&mut pass, &self.pipeline, frame_bind_group);
     }
 

@@ -284,12 +284,11 @@ impl ForestPass {
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        color: &wgpu::TextureView,
-        depth: &wgpu::TextureView,
+        targets: &crate::render::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
         timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
     ) {
-        let mut pass = super::begin_scene_pass(encoder, "forest", color, depth, wgpu::LoadOp::Load, timestamp_writes);
+        let mut pass = crate::render::begin_scene_pass(encoder, "forest", targets, wgpu::LoadOp::Load, timestamp_writes);
         pass.set_bind_group(0, frame_bind_group, &[]);
         for s in &self.species {
             // Every tree pipeline reads the light field: a species without one is not drawn.
