@@ -85,6 +85,9 @@ pub enum Command {
         /// Start with the flythrough paused.
         #[arg(long)]
         paused: bool,
+        /// Start with the panel hidden, the view filling the window (Tab shows the panel).
+        #[arg(long)]
+        no_panel: bool,
         /// Quit after this many frames.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         frames: Option<u64>,

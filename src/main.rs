@@ -97,7 +97,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             std::fs::write(&csv, out).with_context(|| csv.display().to_string())?;
             println!("wrote {} trees in [{:.0}, {:.0}]..[{:.0}, {:.0}] to {}", trees.len(), lo.x, lo.y, hi.x, hi.y, csv.display());
         }
-        Command::View { scenario, size, trees, time, paused, frames, exit_after, screenshot, shaders, no_shader_reload, no_vsync, cache, adapter } => {
+        Command::View { scenario, size, trees, time, paused, no_panel, frames, exit_after, screenshot, shaders, no_shader_reload, no_vsync, cache, adapter } => {
             scenario::load_file(&scenario)?;
             let shader_dir = if no_shader_reload {
                 None
@@ -115,6 +115,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 trees,
                 start_time_s: time,
                 paused,
+                hide_panel: no_panel,
                 frames,
                 exit_after: exit_after.map(std::time::Duration::from_secs_f64),
                 screenshot,

@@ -27,6 +27,8 @@ pub struct ViewOptions {
     pub start_time_s: f64,
     /// Start with the flythrough paused.
     pub paused: bool,
+    /// Start with the panel hidden (Tab shows it).
+    pub hide_panel: bool,
     /// Quit after this many frames.
     pub frames: Option<u64>,
     /// Quit after this long.

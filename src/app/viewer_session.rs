@@ -107,7 +107,7 @@ impl Session {
             frame_ms: Vec::new(),
             trees_total: 0,
             reloaded: Vec::new(),
-            show_panel: true,
+            show_panel: !opts.hide_panel,
             panel_px: 0,
             live,
         })
