@@ -31,13 +31,13 @@ fn bunny() -> Species {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/bunny_public_domain.obj");
     let mut model = sylva::forest::obj::load_obj(&path, UpAxis::Y, glam::Vec3::new(0.55, 0.5, 0.45)).unwrap();
     sylva::forest::occlusion::compute_occlusion(&mut model);
-    Species { name: "bunny".into(), model }
+    Species { name: "bunny".into(), model, companion_files: Vec::new() }
 }
 
 fn oak() -> Species {
     let mut model = sylva::forest::procedural::generate(&ProceduralTree { leaf_color: (0.10, 0.22, 0.05), ..ProceduralTree::new(Crown::Broadleaf, 11) });
     sylva::forest::occlusion::compute_occlusion(&mut model);
-    Species { name: "oak".into(), model }
+    Species { name: "oak".into(), model, companion_files: Vec::new() }
 }
 
 const BAKE: BakeSettings = BakeSettings { layout: ViewLayout::PAPER, resolution: 128, depth_bits: 16 };
