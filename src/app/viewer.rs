@@ -49,7 +49,7 @@ pub struct ViewOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum ViewError {
     /// No window could be opened.
-    #[error("cannot open a window: {0}")]
+    #[error("cannot open a window: {0} (`sylva view` needs an X11 display; `sylva watch` previews headless)")]
     Window(String),
     /// No adapter can draw into the window.
     #[error(transparent)]
