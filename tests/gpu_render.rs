@@ -318,3 +318,27 @@ fn a_viewport_draws_the_same_picture_in_its_rectangle_and_leaves_the_rest_alone(
     let left = image::imageops::crop_imm(&beside, 0, 0, 128, 72).to_image();
     assert!(left.pixels().all(|p| p.0 == [0, 0, 0, 0]), "outside the viewport the target keeps its contents");
 }
+
+#[test]
+fn pass_times_read_later_arrive_once_without_waiting_for_them() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/grove.ron");
+    let scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
+    let ctx = gpu();
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields(&scene), COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, SIZE);
+    let mut timer = sylva::budget::GpuTimer::new(&ctx.device, &ctx.queue).expect("lavapipe has timestamp queries");
+    for k in 0..3 {
+        timer.begin_frame();
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        renderer.render(&ctx.queue, &mut encoder, &scene, &scene.frame_input(k), &target.targets(), Some(&mut timer));
+        timer.resolve(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+        timer.read_later(&ctx.device, &ctx.queue);
+    }
+    let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+    let times = timer.poll(&ctx.device).expect("the frames' times have arrived");
+    let names: Vec<&str> = times.iter().map(|(n, _)| *n).collect();
+    assert_eq!(names, ["shadow", "shadow_far", "sky", "terrain", "forest"]);
+    assert!(times.iter().all(|(_, ms)| *ms > 0.0), "{times:?}");
+    assert!(timer.poll(&ctx.device).is_none(), "each frame's times are handed over once");
+}

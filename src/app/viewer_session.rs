@@ -255,8 +255,12 @@ impl Session {
                 }
             }
         }
-        if let Some(t) = self.timer.as_ref() {
-            self.panel.pass_ms = t.read(&self.gpu.ctx.device);
+        // The GPU times arrive a frame or two later: reading them back never stalls the frame.
+        if let Some(t) = self.timer.as_mut() {
+            t.read_later(&self.gpu.ctx.device, &self.gpu.ctx.queue);
+            if let Some(times) = t.poll(&self.gpu.ctx.device) {
+                self.panel.pass_ms = times;
+            }
         }
         if let Some(mode) = actions.tree_mode {
             self.renderer.set_tree_mode(&self.gpu.ctx.device, mode);

@@ -1,6 +1,8 @@
 //! GPU time per pass from timestamp queries.
 
-use std::sync::mpsc;
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{mpsc, Arc};
 
 /// Most passes one frame can time.
 const MAX_PASSES: u32 = 16;
@@ -12,6 +14,21 @@ pub struct GpuTimer {
     readback: wgpu::Buffer,
     names: Vec<&'static str>,
     period_ns: f64,
+    /// Frames whose timestamps are on their way back (see [`GpuTimer::read_later`]).
+    in_flight: VecDeque<Pending>,
+    /// Read-back buffers free for the next frame.
+    spare: Vec<wgpu::Buffer>,
+}
+
+/// Frames whose timestamps may be on their way back at once; later frames go untimed.
+const MAX_IN_FLIGHT: usize = 3;
+
+/// One frame's timestamps being read back.
+struct Pending {
+    buffer: wgpu::Buffer,
+    names: Vec<&'static str>,
+    /// 0 while mapping, 1 mapped, 2 failed (set by the mapping callback).
+    state: Arc<AtomicU8>,
 }
 
 impl GpuTimer {
@@ -36,6 +53,8 @@ impl GpuTimer {
             readback: buffer("timestamp readback", wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
             names: Vec::new(),
             period_ns: f64::from(queue.get_timestamp_period()),
+            in_flight: VecDeque::new(),
+            spare: Vec::new(),
         })
     }
 
@@ -86,7 +105,11 @@ impl GpuTimer {
         }
         let ticks: Vec<u64> = slice.get_mapped_range().map(|v| bytemuck::cast_slice(&v).to_vec()).unwrap_or_default();
         self.readback.unmap();
-        self.names
+        self.milliseconds(&self.names, &ticks)
+    }
+
+    fn milliseconds(&self, names: &[&'static str], ticks: &[u64]) -> Vec<(&'static str, f64)> {
+        names
             .iter()
             .enumerate()
             .map(|(i, &name)| {
@@ -94,5 +117,52 @@ impl GpuTimer {
                 (name, end.saturating_sub(begin) as f64 * self.period_ns * 1e-6)
             })
             .collect()
+    }
+
+    /// Starts reading the frame just submitted back without waiting for the GPU, for hosts
+    /// that keep drawing meanwhile (the viewer); [`GpuTimer::poll`] hands the times over when
+    /// they arrive. Call after the frame's submit.
+    pub fn read_later(&mut self, device: &wgpu::Device, queue: &wgpu::Queue) {
+        let bytes = 16 * self.names.len() as u64;
+        if bytes == 0 || self.in_flight.len() >= MAX_IN_FLIGHT {
+            return;
+        }
+        let buffer = self.spare.pop().unwrap_or_else(|| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamp readback in flight"),
+                size: 16 * u64::from(MAX_PASSES),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        });
+        // Queue order puts this copy after the frame's resolve and before the next frame's.
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&self.resolve, 0, &buffer, 0, bytes);
+        queue.submit([encoder.finish()]);
+        let state = Arc::new(AtomicU8::new(0));
+        let flag = state.clone();
+        buffer.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::Release));
+        self.in_flight.push_back(Pending { buffer, names: self.names.clone(), state });
+    }
+
+    /// The per-pass milliseconds of the newest frame whose timestamps have arrived since the
+    /// last call (see [`GpuTimer::read_later`]); `None` if none has. Never waits.
+    pub fn poll(&mut self, device: &wgpu::Device) -> Option<Vec<(&'static str, f64)>> {
+        let _ = device.poll(wgpu::PollType::Poll);
+        let mut newest = None;
+        while let Some(state) = self.in_flight.front().map(|p| p.state.load(Ordering::Acquire)) {
+            if state == 0 {
+                break;
+            }
+            let p = self.in_flight.pop_front().expect("a frame in flight");
+            if state == 1 {
+                let bytes = 16 * p.names.len() as u64;
+                let ticks: Vec<u64> = p.buffer.slice(..bytes).get_mapped_range().map(|v| bytemuck::cast_slice(&v).to_vec()).unwrap_or_default();
+                p.buffer.unmap();
+                newest = Some(self.milliseconds(&p.names, &ticks));
+                self.spare.push(p.buffer);
+            }
+        }
+        newest
     }
 }
