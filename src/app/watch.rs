@@ -121,8 +121,11 @@ pub fn watch(ctx: &GpuContext, path: &Path, opts: &WatchOptions) -> Result<(), W
             }
             Err(e) => say(&format!("reload {reloads} failed, keeping the last good scene: {}", e.describe())),
         }
-        // The scenario may now reference other files (or, broken, still the old ones).
-        watcher.watch_files(&live.files())?;
+        // The scenario may now reference other files (or, broken, still the old ones). A folder
+        // that cannot be watched is reported, not fatal: the scene keeps its last good state.
+        if let Err(e) = watcher.watch_files(&live.files()) {
+            say(&format!("warning: {e}"));
+        }
     }
     Ok(())
 }
