@@ -101,12 +101,11 @@ impl Scene {
     pub fn build(scenario: &Scenario) -> Result<Self, SceneError> {
         let terrain = Terrain::load(&scenario.terrain)?;
         let species = (0..scenario.species.len()).map(|k| build_species(scenario, k)).collect::<Result<Vec<_>, _>>()?;
-        let lf = &scenario.lightfield;
         Ok(Scene {
             trees: build_trees(scenario, &terrain),
             forest: build_forest(scenario)?,
             species,
-            bake: BakeSettings { layout: ViewLayout { n: lf.views_n }, resolution: lf.view_resolution, depth_bits: lf.depth_bits },
+            bake: bake_settings(scenario),
             name: scenario.name.clone(),
             terrain,
             height_range_m: scenario.terrain.height_range_m,
@@ -154,8 +153,7 @@ impl Scene {
             self.dt_s = scenario.flythrough.dt_s;
             self.frame_count = scenario.flythrough.frame_count();
         }
-        let lf = &scenario.lightfield;
-        self.bake = BakeSettings { layout: ViewLayout { n: lf.views_n }, resolution: lf.view_resolution, depth_bits: lf.depth_bits };
+        self.bake = bake_settings(scenario);
         self.render = scenario.render.clone();
         self.name = scenario.name.clone();
         Ok(())
@@ -187,6 +185,12 @@ impl Scene {
             sun: self.sun.at(t),
         }
     }
+}
+
+/// How the scenario's light fields are baked.
+fn bake_settings(scenario: &Scenario) -> BakeSettings {
+    let lf = &scenario.lightfield;
+    BakeSettings { layout: ViewLayout { n: lf.views_n }, resolution: lf.view_resolution, depth_bits: lf.depth_bits }
 }
 
 /// Species `k` of `scenario`, its model built or loaded.

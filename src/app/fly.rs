@@ -112,7 +112,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         let wall_ms = ms(start);
         let passes: BTreeMap<String, f64> = timer
             .as_ref()
-            .map(|t| t.read(device))
+            .map(|t| t.read(device, queue))
             .unwrap_or_default()
             .into_iter()
             .map(|(name, v)| (name.to_owned(), v))

@@ -68,7 +68,7 @@ impl Session {
         if let Some(dir) = &opts.shader_dir {
             watcher.watch_dir(dir)?;
             // Start from the folder's shaders, so that what is edited is what is drawn.
-            if let Err(e) = ShaderSet::load_dir(dir).map_err(|e| e.to_string()).and_then(|s| renderer.reload_shaders(&gpu.ctx.device, s)) {
+            if let Err(e) = load_shaders(&mut renderer, &gpu.ctx.device, dir) {
                 tracing::warn!("shaders in {}: {e}; drawing with the built-in ones", dir.display());
             }
         }
@@ -123,7 +123,7 @@ impl Session {
         let (shader_files, scene_files): (Vec<PathBuf>, Vec<PathBuf>) =
             touched.into_iter().partition(|t| shader_dir.is_some_and(|d| t.parent() == Some(d)));
         if let Some(dir) = shader_dir.filter(|_| !shader_files.is_empty()) {
-            let result = ShaderSet::load_dir(dir).map_err(|e| e.to_string()).and_then(|s| self.renderer.reload_shaders(&self.gpu.ctx.device, s));
+            let result = load_shaders(&mut self.renderer, &self.gpu.ctx.device, dir);
             let (ok, text) = match result {
                 Ok(()) => (true, "every pipeline rebuilt".to_owned()),
                 Err(e) => (false, e),
@@ -308,4 +308,10 @@ impl Session {
             _ => {}
         }
     }
+}
+
+/// Reads the shaders in `dir` and builds `renderer`'s pipelines from them; on any error (a
+/// missing file, failed validation) the old pipelines stay.
+fn load_shaders(renderer: &mut Renderer, device: &wgpu::Device, dir: &Path) -> Result<(), String> {
+    ShaderSet::load_dir(dir).map_err(|e| e.to_string()).and_then(|s| renderer.reload_shaders(device, s))
 }

@@ -78,22 +78,31 @@ impl GpuTimer {
         }
     }
 
-    /// Records the copy of this frame's timestamps to the readback buffer.
+    /// Records the resolve of this frame's timestamps (read them with [`GpuTimer::read`] or
+    /// [`GpuTimer::read_later`] after the submit).
     pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
         let n = 2 * self.names.len() as u32;
         if n == 0 {
             return;
         }
         encoder.resolve_query_set(&self.queries, 0..n, &self.resolve, 0);
-        encoder.copy_buffer_to_buffer(&self.resolve, 0, &self.readback, 0, u64::from(n) * 8);
+    }
+
+    /// Submits the copy of the resolved timestamps into `dst`. Queue order puts it after the
+    /// frame's resolve and before the next frame's.
+    fn copy_out(&self, device: &wgpu::Device, queue: &wgpu::Queue, dst: &wgpu::Buffer, bytes: u64) {
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&self.resolve, 0, dst, 0, bytes);
+        queue.submit([encoder.finish()]);
     }
 
     /// Per-pass milliseconds of the last submitted frame, in pass order. Waits for the GPU.
-    pub fn read(&self, device: &wgpu::Device) -> Vec<(&'static str, f64)> {
+    pub fn read(&self, device: &wgpu::Device, queue: &wgpu::Queue) -> Vec<(&'static str, f64)> {
         let n = 2 * self.names.len() as u64;
         if n == 0 {
             return Vec::new();
         }
+        self.copy_out(device, queue, &self.readback, n * 8);
         let slice = self.readback.slice(..n * 8);
         let (tx, rx) = mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -135,10 +144,7 @@ impl GpuTimer {
                 mapped_at_creation: false,
             })
         });
-        // Queue order puts this copy after the frame's resolve and before the next frame's.
-        let mut encoder = device.create_command_encoder(&Default::default());
-        encoder.copy_buffer_to_buffer(&self.resolve, 0, &buffer, 0, bytes);
-        queue.submit([encoder.finish()]);
+        self.copy_out(device, queue, &buffer, bytes);
         let state = Arc::new(AtomicU8::new(0));
         let flag = state.clone();
         buffer.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::Release));

@@ -103,7 +103,7 @@ impl<'a> Bench<'a> {
             }
             queue.submit([encoder.finish()]);
             let _ = device.poll(wgpu::PollType::wait_indefinitely());
-            times.push(self.timer.as_ref().map_or(0.0, |t| t.read(device).iter().map(|p| p.1).sum()));
+            times.push(self.timer.as_ref().map_or(0.0, |t| t.read(device, &self.ctx.queue).iter().map(|p| p.1).sum()));
         }
         times.sort_by(f64::total_cmp);
         let image = self.target.read_image(device);
