@@ -14,6 +14,9 @@ pub struct Cli {
 
 #[derive(Subcommand)]
 pub enum Command {
+    /// The frame-budget regression gate: measure a flythrough in calibration units with its
+    /// work counters (bench.json); `compare` judges a run against a baseline, `bless` stores one.
+    Bench(BenchArgs),
     /// Render a scenario's flythrough headless at its fixed timestep: PNG frames and budget.json.
     Fly {
         /// The scenario file (RON).
@@ -160,6 +163,73 @@ pub enum Command {
     },
 }
 
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub action: Option<BenchAction>,
+    /// The scenario file (RON) whose flythrough is measured.
+    #[arg(required = true)]
+    pub scenario: Option<PathBuf>,
+    /// Output folder of bench.json [default: out/<scenario name>/bench/].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Frames rendered from the start of the flythrough, warm-up included.
+    #[arg(long, default_value_t = 240, value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
+    pub frames: u64,
+    /// Warm-up frames rendered first and dropped (lavapipe compiles shaders in the first frames).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+    pub warmup: u64,
+    /// Image size WxH, overriding the scenario's.
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// How trees are drawn, as for `fly`.
+    #[arg(long, value_parser = TreeMode::parse)]
+    pub trees: Option<TreeMode>,
+    /// Frames between runs of the calibration workload.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    pub calibrate_every: u64,
+    /// Also store the run as the baseline, at this path [default: bench/baseline-<adapter>.json].
+    #[arg(long, num_args = 0..=1, value_name = "PATH")]
+    pub write_baseline: Option<Option<PathBuf>>,
+    /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// GPU adapter, as for `fly`.
+    #[arg(long)]
+    pub adapter: Option<String>,
+}
+
+#[derive(Subcommand)]
+pub enum BenchAction {
+    /// Compare a bench run with a baseline: a row per pass and for the frame, the counters,
+    /// and a verdict. Writes compare.json, compare.md and compare.svg. Exit 0: no regression;
+    /// 4: a regression; 5: inconclusive; 2: bad input.
+    Compare {
+        /// The new run's bench.json.
+        new: PathBuf,
+        /// The baseline's bench.json.
+        base: PathBuf,
+        /// Slowdown that counts as a regression, e.g. 15%.
+        #[arg(long, default_value = "15%", value_parser = parse_percent)]
+        threshold: f64,
+        /// Calibration coefficient of variation above which times are not judged, e.g. 10%.
+        #[arg(long, default_value = "10%", value_parser = parse_percent)]
+        max_calibration_cv: f64,
+        /// Output folder [default: the new run's folder].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Store a bench run as the baseline.
+    Bless {
+        /// The run's bench.json.
+        bench: PathBuf,
+        /// Where [default: bench/baseline-<adapter>.json, e.g. bench/baseline-lavapipe.json].
+        #[arg(long)]
+        to: Option<PathBuf>,
+    },
+}
+
 #[derive(Subcommand)]
 pub enum ReportKind {
     /// Reconstruction error against GPU time for every tree mode and setting, per species:
@@ -192,6 +262,15 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH such as 640x360, got {s:?}"))?;
     let side = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("{v:?} is not a pixel count: {e}"));
     scenario::check_image_size(side(w)?, side(h)?)
+}
+
+/// A percentage: "15%" or "15" (percent), in (0, 1000] %; returned as a fraction.
+fn parse_percent(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().trim_end_matches('%').trim().parse().map_err(|e| format!("{s:?} is not a percentage: {e}"))?;
+    if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
+        return Err(format!("must be a percentage in (0, 1000], got {s}"));
+    }
+    Ok(v / 100.0)
 }
 
 fn parse_seconds(s: &str) -> Result<f64, String> {

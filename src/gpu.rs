@@ -120,8 +120,9 @@ fn open(mut adapters: Vec<wgpu::Adapter>, wanted: Option<&str>) -> Result<GpuCon
         None => adapters.swap_remove(0),
     };
     let info = adapter.get_info();
-    // Timestamps give per-pass GPU times; everything else sylva needs is core WebGPU.
-    let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+    // Timestamps give per-pass GPU times and pipeline statistics the bench's work counters
+    // (both optional); everything else sylva needs is core WebGPU.
+    let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_STATISTICS_QUERY);
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("sylva"),
         required_features: features,
@@ -173,4 +174,15 @@ pub fn read_rows(device: &wgpu::Device, buffer: &wgpu::Buffer, padded_row: u32, 
     buffer.unmap();
     pixels.resize(row * rows as usize, 0);
     pixels
+}
+
+/// Bytes a texture holds, all mip levels and layers (for the work counters' texture memory).
+pub fn texture_bytes(texture: &wgpu::Texture) -> u64 {
+    let per_texel = u64::from(texture.format().block_copy_size(None).unwrap_or(4));
+    let layers = u64::from(texture.depth_or_array_layers());
+    (0..texture.mip_level_count())
+        .map(|level| u64::from((texture.width() >> level).max(1)) * u64::from((texture.height() >> level).max(1)))
+        .sum::<u64>()
+        * layers
+        * per_texel
 }

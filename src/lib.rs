@@ -5,6 +5,7 @@
 //! described by a [`render::FrameInput`], on a device the host owns.
 
 pub mod app;
+pub mod bench;
 pub mod budget;
 pub mod camera;
 pub mod gpu;

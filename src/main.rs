@@ -3,6 +3,7 @@
 //! Exit codes: 0 ok; 2 the input is wrong (scenario, referenced file, flag); 3 no usable GPU
 //! adapter; 1 anything else.
 
+mod bench_command;
 mod cli;
 
 use anyhow::Context;
@@ -26,19 +27,29 @@ fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
     Ok((scenario, scene))
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+/// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
+/// need, through the cache: what every flythrough host starts with.
+fn open_flight(scenario: &Path, adapter: Option<&str>, cache: Option<PathBuf>) -> anyhow::Result<(Scene, gpu::GpuContext, Vec<sylva::lightfield::LightFieldBake>)> {
+    let (_, scene) = load_scene(scenario)?;
+    let ctx = gpu::create_headless(adapter)?;
+    println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
+    // Every tree mode reads the light fields (geometry for the sun's path through crowns).
+    let cooked = if !scene.draws_trees() {
+        Vec::new()
+    } else {
+        cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))?
+    };
+    let lightfields = cooked.into_iter().map(|c| c.bake).collect();
+    Ok((scene, ctx, lightfields))
+}
+
+/// Runs the command; returns the exit code of a run that completed (0, or `bench
+/// compare`'s verdict).
+fn run(cli: Cli) -> anyhow::Result<u8> {
     match cli.command {
+        Command::Bench(args) => return bench_command::run(args),
         Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache } => {
-            let (_, scene) = load_scene(&scenario)?;
-            let ctx = gpu::create_headless(adapter.as_deref())?;
-            println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
-            // Every tree mode reads the light fields (geometry for the sun's path through crowns).
-            let cooked = if !scene.draws_trees() {
-                Vec::new()
-            } else {
-                cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))?
-            };
-            let lightfields: Vec<_> = cooked.into_iter().map(|c| c.bake).collect();
+            let (scene, ctx, lightfields) = open_flight(&scenario, adapter.as_deref(), cache)?;
             let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name));
             let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees };
             let report = fly(&ctx, &scene, &lightfields, &opts).context("flythrough failed")?;
@@ -164,13 +175,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("azimuth_deg: {:.4}", p.azimuth_deg);
         }
     }
-    Ok(())
+    Ok(0)
 }
 
 /// A wrong request that clap cannot see (exit code 2).
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
-struct InputError(String);
+pub struct InputError(pub String);
 
 /// Exit code for an error: input errors 2, no adapter 3, else 1.
 fn exit_code(err: &anyhow::Error) -> u8 {
@@ -178,6 +189,7 @@ fn exit_code(err: &anyhow::Error) -> u8 {
         let input = cause.is::<ScenarioError>()
             || cause.is::<SceneError>()
             || cause.is::<InputError>()
+            || cause.is::<sylva::bench::BenchFileError>()
             || cause.is::<sylva::app::bake::TooManyViews>()
             || cause.is::<sylva::app::live::LoadError>()
             || matches!(cause.downcast_ref(), Some(sylva::app::watch::WatchFailure::Load(_)))
@@ -185,7 +197,7 @@ fn exit_code(err: &anyhow::Error) -> u8 {
         if input {
             return 2;
         }
-        if cause.is::<GpuError>() || matches!(cause.downcast_ref(), Some(sylva::app::viewer::ViewError::Gpu(_))) {
+        if cause.is::<GpuError>() || matches!(cause.downcast_ref(), Some(sylva::app::bench::BenchError::NoTimestamps)) || matches!(cause.downcast_ref(), Some(sylva::app::viewer::ViewError::Gpu(_))) {
             return 3;
         }
     }
@@ -202,7 +214,7 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(err) => {
             eprintln!("error: {err:#}");
             ExitCode::from(exit_code(&err))

@@ -2,11 +2,11 @@
 //! measures every frame against the budget.
 
 use super::headless::{HeadlessTarget, COLOR_FORMAT};
-use crate::budget::{BudgetReport, FrameRecord, GpuTimer, Summary};
+use crate::budget::{BudgetReport, FrameRecord, GpuTimer, PipelineCounts, Summary};
 use crate::gpu::GpuContext;
 use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
-use crate::render::Renderer;
+use crate::render::{FrameStats, Renderer};
 use crate::scene::Scene;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -72,51 +72,76 @@ fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
-/// Renders `scene`'s flythrough and writes `budget.json`; returns the report.
-/// `lightfields` holds one light field per species (empty when trees are drawn as geometry).
-pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetReport, FlyError> {
-    std::fs::create_dir_all(&opts.out_dir).map_err(write_err(&opts.out_dir))?;
-    let size = opts.size.unwrap_or(scene.render.size);
-    let frame_count = opts.frames.map_or(scene.frame_count, |n| n.min(scene.frame_count));
-    let budget_ms = scene.render.budget_ms;
-    let (device, queue) = (&ctx.device, &ctx.queue);
-    let mut renderer = Renderer::new(device, queue, scene, lightfields, COLOR_FORMAT);
-    let trees_mode = opts.trees.unwrap_or(scene.render.trees);
-    renderer.set_tree_mode(device, trees_mode);
-    let target = HeadlessTarget::new(device, size);
-    let mut timer = GpuTimer::new(device, queue);
-    if timer.is_none() {
-        tracing::warn!("the adapter has no timestamp queries: GPU times are reported as 0");
+/// One frame rendered and measured.
+pub struct MeasuredFrame {
+    /// Its times and what it drew, as `budget.json` records them.
+    pub record: FrameRecord,
+    /// What each pass drew.
+    pub stats: FrameStats,
+    /// Each pass's pipeline statistics (empty unless asked for and offered).
+    pub counts: Vec<(&'static str, PipelineCounts)>,
+}
+
+/// A scene's renderer with offscreen targets and a pass timer: renders and measures the
+/// flythrough's frames one at a time. `fly` and `bench` are its hosts.
+pub struct Flight<'a> {
+    ctx: &'a GpuContext,
+    scene: &'a Scene,
+    renderer: Renderer,
+    target: HeadlessTarget,
+    timer: Option<GpuTimer>,
+    trees_mode: TreeMode,
+}
+
+impl<'a> Flight<'a> {
+    /// A renderer for `scene` at `size`, drawing trees as `trees` (the scenario's when
+    /// `None`); with `statistics`, each pass also records pipeline statistics where the
+    /// adapter has them.
+    pub fn new(ctx: &'a GpuContext, scene: &'a Scene, lightfields: &[LightFieldBake], size: (u32, u32), trees: Option<TreeMode>, statistics: bool) -> Self {
+        let (device, queue) = (&ctx.device, &ctx.queue);
+        let mut renderer = Renderer::new(device, queue, scene, lightfields, COLOR_FORMAT);
+        let trees_mode = trees.unwrap_or(scene.render.trees);
+        renderer.set_tree_mode(device, trees_mode);
+        let timer = if statistics { GpuTimer::with_statistics(device, queue) } else { GpuTimer::new(device, queue) };
+        if timer.is_none() {
+            tracing::warn!("the adapter has no timestamp queries: GPU times are reported as 0");
+        }
+        Flight { ctx, scene, renderer, target: HeadlessTarget::new(device, size), timer, trees_mode }
     }
-    let bar = if opts.progress && frame_count > 30 {
-        indicatif::ProgressBar::new(frame_count)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    let mut frames = Vec::with_capacity(frame_count as usize);
-    for k in 0..frame_count {
+
+    /// The renderer.
+    pub fn renderer(&self) -> &Renderer {
+        &self.renderer
+    }
+
+    /// How trees are drawn, as `budget.json` names it ("none" for a scene without trees).
+    pub fn trees_mode_name(&self) -> &'static str {
+        if self.scene.draws_trees() { self.trees_mode.name() } else { "none" }
+    }
+
+    /// Renders frame `k`, waits for it, and measures it against `budget_ms`. The colour is
+    /// copied for [`Flight::image`].
+    pub fn frame(&mut self, k: u64) -> MeasuredFrame {
+        let (device, queue) = (&self.ctx.device, &self.ctx.queue);
         let start = Instant::now();
-        let input = scene.frame_input(k);
+        let input = self.scene.frame_input(k);
         let mut encoder = device.create_command_encoder(&Default::default());
-        if let Some(t) = timer.as_mut() {
+        if let Some(t) = self.timer.as_mut() {
             t.begin_frame();
         }
-        let stats = renderer.render(queue, &mut encoder, scene, &input, &target.targets(), timer.as_mut());
-        if let Some(t) = timer.as_ref() {
+        let stats = self.renderer.render(queue, &mut encoder, self.scene, &input, &self.target.targets(), self.timer.as_mut());
+        if let Some(t) = self.timer.as_ref() {
             t.resolve(&mut encoder);
         }
-        target.copy_to_readback(&mut encoder);
+        self.target.copy_to_readback(&mut encoder);
         queue.submit([encoder.finish()]);
         let cpu_ms = ms(start);
         let _ = device.poll(wgpu::PollType::wait_indefinitely());
         let wall_ms = ms(start);
-        let passes: BTreeMap<String, f64> = timer
-            .as_ref()
-            .map(|t| t.read(device, queue))
-            .unwrap_or_default()
-            .into_iter()
-            .map(|(name, v)| (name.to_owned(), v))
-            .collect();
+        let passes: BTreeMap<String, f64> =
+            self.timer.as_ref().map(|t| t.read(device, queue)).unwrap_or_default().into_iter().map(|(name, v)| (name.to_owned(), v)).collect();
+        let counts = self.timer.as_ref().map(|t| t.read_statistics(device, queue)).unwrap_or_default();
+        let budget_ms = self.scene.render.budget_ms;
         let record = FrameRecord {
             index: k,
             sim_time_s: input.sim_time_s,
@@ -128,8 +153,34 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
             terrain_triangles: stats.terrain.triangles,
             over_budget: wall_ms > budget_ms,
         };
+        MeasuredFrame { record, stats, counts }
+    }
+
+    /// The colour of the last frame rendered.
+    pub fn image(&self) -> image::RgbaImage {
+        self.target.read_image(&self.ctx.device)
+    }
+}
+
+/// Renders `scene`'s flythrough and writes `budget.json`; returns the report.
+/// `lightfields` holds one light field per species (empty when trees are drawn as geometry).
+pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetReport, FlyError> {
+    std::fs::create_dir_all(&opts.out_dir).map_err(write_err(&opts.out_dir))?;
+    let size = opts.size.unwrap_or(scene.render.size);
+    let frame_count = opts.frames.map_or(scene.frame_count, |n| n.min(scene.frame_count));
+    let budget_ms = scene.render.budget_ms;
+    let mut flight = Flight::new(ctx, scene, lightfields, size, opts.trees, false);
+    let bar = if opts.progress && frame_count > 30 {
+        indicatif::ProgressBar::new(frame_count)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut frames = Vec::with_capacity(frame_count as usize);
+    for k in 0..frame_count {
+        let record = flight.frame(k).record;
         if record.over_budget {
             let (part, part_ms) = record.costliest();
+            let wall_ms = record.wall_ms;
             bar.suspend(|| {
                 tracing::warn!(
                     "frame {k} over budget: {wall_ms:.2} ms > {budget_ms:.2} ms (costliest: {part} {part_ms:.2} ms)"
@@ -139,7 +190,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         frames.push(record);
         if opts.write_png {
             let path = opts.out_dir.join(format!("frame_{k:05}.png"));
-            write_png(&path, &target.read_image(device))?;
+            write_png(&path, &flight.image())?;
         }
         bar.inc(1);
     }
@@ -148,7 +199,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         adapter: ctx.info.clone(),
         scenario: scene.name.clone(),
         size: [size.0, size.1],
-        trees_mode: if scene.draws_trees() { trees_mode.name().into() } else { "none".into() },
+        trees_mode: flight.trees_mode_name().into(),
         dt_s: scene.dt_s,
         budget_ms,
         summary: Summary::of(&frames),

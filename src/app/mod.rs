@@ -1,7 +1,8 @@
 //! sylva's own hosts of the renderer: offscreen targets, the headless flythrough, the live
-//! scene with its file watcher, the headless watcher and the window viewer.
+//! scene with its file watcher, the headless watcher, the window viewer, and the bench.
 
 pub mod bake;
+pub mod bench;
 pub mod fly;
 pub mod free_camera;
 pub mod headless;

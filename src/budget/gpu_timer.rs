@@ -1,5 +1,7 @@
-//! GPU time per pass from timestamp queries.
+//! GPU time per pass from timestamp queries, and, where asked for, each pass's pipeline
+//! statistics.
 
+use super::probe::{PassProbe, PipelineCounts, STATISTICS, STATISTICS_PER_QUERY};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::{mpsc, Arc};
@@ -18,7 +20,19 @@ pub struct GpuTimer {
     in_flight: VecDeque<Pending>,
     /// Read-back buffers free for the next frame.
     spare: Vec<wgpu::Buffer>,
+    /// One pipeline statistics query per pass, when asked for (see [`GpuTimer::with_statistics`]).
+    statistics: Option<Statistics>,
 }
+
+/// A pipeline statistics query per pass, its resolve and read-back buffers.
+struct Statistics {
+    queries: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    readback: wgpu::Buffer,
+}
+
+/// Bytes of one pass's resolved statistics.
+const STATISTICS_BYTES: u64 = 8 * STATISTICS_PER_QUERY;
 
 /// Frames whose timestamps may be on their way back at once; later frames go untimed.
 const MAX_IN_FLIGHT: usize = 3;
@@ -55,7 +69,34 @@ impl GpuTimer {
             period_ns: f64::from(queue.get_timestamp_period()),
             in_flight: VecDeque::new(),
             spare: Vec::new(),
+            statistics: None,
         })
+    }
+
+    /// A timer that also records each pass's pipeline statistics (vertex and fragment shader
+    /// invocations, primitives), read with [`GpuTimer::read_statistics`]. Without
+    /// `PIPELINE_STATISTICS_QUERY` on the device it times only; `None` without timestamps.
+    pub fn with_statistics(device: &wgpu::Device, queue: &wgpu::Queue) -> Option<Self> {
+        let mut timer = Self::new(device, queue)?;
+        if device.features().contains(wgpu::Features::PIPELINE_STATISTICS_QUERY) {
+            let bytes = u64::from(MAX_PASSES) * STATISTICS_BYTES;
+            let buffer = |label, usage| device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes, usage, mapped_at_creation: false });
+            timer.statistics = Some(Statistics {
+                queries: device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("pass statistics"),
+                    ty: wgpu::QueryType::PipelineStatistics(STATISTICS),
+                    count: MAX_PASSES,
+                }),
+                resolve: buffer("statistics resolve", wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC),
+                readback: buffer("statistics readback", wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+            });
+        }
+        Some(timer)
+    }
+
+    /// Whether this timer records pipeline statistics.
+    pub fn has_statistics(&self) -> bool {
+        self.statistics.is_some()
     }
 
     /// Forgets the previous frame's passes.
@@ -63,37 +104,58 @@ impl GpuTimer {
         self.names.clear();
     }
 
-    /// Timestamp writes for the next pass, which will be reported as `name`.
+    /// The probe of the next pass (its timestamp writes and statistics query), which will be
+    /// reported as `name`. Begin the pass with [`super::ProbedPass::begin`].
     ///
     /// # Panics
     /// If more than 16 passes are timed in one frame (a programming error).
-    pub fn pass(&mut self, name: &'static str) -> wgpu::RenderPassTimestampWrites<'_> {
+    pub fn pass(&mut self, name: &'static str) -> PassProbe<'_> {
         let index = self.names.len() as u32;
         assert!(index < MAX_PASSES, "more than {MAX_PASSES} timed passes in one frame");
         self.names.push(name);
-        wgpu::RenderPassTimestampWrites {
-            query_set: &self.queries,
-            beginning_of_pass_write_index: Some(2 * index),
-            end_of_pass_write_index: Some(2 * index + 1),
+        PassProbe {
+            timestamp_writes: wgpu::RenderPassTimestampWrites {
+                query_set: &self.queries,
+                beginning_of_pass_write_index: Some(2 * index),
+                end_of_pass_write_index: Some(2 * index + 1),
+            },
+            statistics: self.statistics.as_ref().map(|s| (&s.queries, index)),
         }
     }
 
-    /// Records the resolve of this frame's timestamps (read them with [`GpuTimer::read`] or
-    /// [`GpuTimer::read_later`] after the submit).
+    /// Records the resolve of this frame's timestamps and statistics (read them with
+    /// [`GpuTimer::read`], [`GpuTimer::read_statistics`] or [`GpuTimer::read_later`] after
+    /// the submit).
     pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
-        let n = 2 * self.names.len() as u32;
+        let n = self.names.len() as u32;
         if n == 0 {
             return;
         }
-        encoder.resolve_query_set(&self.queries, 0..n, &self.resolve, 0);
+        encoder.resolve_query_set(&self.queries, 0..2 * n, &self.resolve, 0);
+        if let Some(s) = &self.statistics {
+            encoder.resolve_query_set(&s.queries, 0..n, &s.resolve, 0);
+        }
     }
 
-    /// Submits the copy of the resolved timestamps into `dst`. Queue order puts it after the
-    /// frame's resolve and before the next frame's.
-    fn copy_out(&self, device: &wgpu::Device, queue: &wgpu::Queue, dst: &wgpu::Buffer, bytes: u64) {
-        let mut encoder = device.create_command_encoder(&Default::default());
-        encoder.copy_buffer_to_buffer(&self.resolve, 0, dst, 0, bytes);
-        queue.submit([encoder.finish()]);
+    /// Per-pass pipeline statistics of the last submitted frame, in pass order; empty without
+    /// statistics. Waits for the GPU.
+    pub fn read_statistics(&self, device: &wgpu::Device, queue: &wgpu::Queue) -> Vec<(&'static str, PipelineCounts)> {
+        let Some(s) = &self.statistics else {
+            return Vec::new();
+        };
+        let bytes = self.names.len() as u64 * STATISTICS_BYTES;
+        if bytes == 0 {
+            return Vec::new();
+        }
+        let values = map_u64(device, queue, &s.resolve, &s.readback, bytes);
+        self.names
+            .iter()
+            .enumerate()
+            .map(|(i, &name)| {
+                let at = i * STATISTICS_PER_QUERY as usize;
+                (name, PipelineCounts::from_values(values.get(at..at + STATISTICS_PER_QUERY as usize).unwrap_or(&[])))
+            })
+            .collect()
     }
 
     /// Per-pass milliseconds of the last submitted frame, in pass order. Waits for the GPU.
@@ -102,18 +164,10 @@ impl GpuTimer {
         if n == 0 {
             return Vec::new();
         }
-        self.copy_out(device, queue, &self.readback, n * 8);
-        let slice = self.readback.slice(..n * 8);
-        let (tx, rx) = mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        let mapped = device.poll(wgpu::PollType::wait_indefinitely()).is_ok() && matches!(rx.recv(), Ok(Ok(())));
-        if !mapped {
+        let ticks = map_u64(device, queue, &self.resolve, &self.readback, n * 8);
+        if ticks.is_empty() {
             return self.names.iter().map(|&n| (n, 0.0)).collect();
         }
-        let ticks: Vec<u64> = slice.get_mapped_range().map(|v| bytemuck::cast_slice(&v).to_vec()).unwrap_or_default();
-        self.readback.unmap();
         self.milliseconds(&self.names, &ticks)
     }
 
@@ -144,7 +198,7 @@ impl GpuTimer {
                 mapped_at_creation: false,
             })
         });
-        self.copy_out(device, queue, &buffer, bytes);
+        copy_out(device, queue, &self.resolve, &buffer, bytes);
         let state = Arc::new(AtomicU8::new(0));
         let flag = state.clone();
         buffer.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::Release));
@@ -171,4 +225,30 @@ impl GpuTimer {
         }
         newest
     }
+}
+
+/// Submits the copy of `bytes` of resolved queries from `src` into `dst`. Queue order puts it
+/// after the frame's resolve and before the next frame's.
+fn copy_out(device: &wgpu::Device, queue: &wgpu::Queue, src: &wgpu::Buffer, dst: &wgpu::Buffer, bytes: u64) {
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_buffer_to_buffer(src, 0, dst, 0, bytes);
+    queue.submit([encoder.finish()]);
+}
+
+/// Copies `bytes` of resolved queries from `src` through `readback`, waits, and returns them
+/// as u64 values (empty if mapping failed).
+fn map_u64(device: &wgpu::Device, queue: &wgpu::Queue, src: &wgpu::Buffer, readback: &wgpu::Buffer, bytes: u64) -> Vec<u64> {
+    copy_out(device, queue, src, readback, bytes);
+    let slice = readback.slice(..bytes);
+    let (tx, rx) = mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    let mapped = device.poll(wgpu::PollType::wait_indefinitely()).is_ok() && matches!(rx.recv(), Ok(Ok(())));
+    if !mapped {
+        return Vec::new();
+    }
+    let values = slice.get_mapped_range().map(|v| bytemuck::cast_slice(&v).to_vec()).unwrap_or_default();
+    readback.unmap();
+    values
 }

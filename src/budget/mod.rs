@@ -3,8 +3,10 @@
 //! Absolute milliseconds depend on the machine; compare ratios measured in one run.
 
 mod gpu_timer;
+mod probe;
 
 pub use gpu_timer::GpuTimer;
+pub use probe::{PassProbe, PassWork, PipelineCounts, ProbedPass};
 
 use serde::Serialize;
 use std::collections::BTreeMap;

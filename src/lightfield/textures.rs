@@ -108,6 +108,8 @@ pub struct LightFieldTextures {
     pub bind_group: wgpu::BindGroup,
     /// Mip levels per view.
     pub mip_levels: u32,
+    /// Bytes of its textures, mipmaps included.
+    pub bytes: u64,
 }
 
 /// The layout of group 1 of impostor.wgsl.
@@ -216,7 +218,8 @@ impl LightFieldTextures {
                 wgpu::BindGroupEntry { binding: 3, resource: frames.as_entire_binding() },
             ],
         });
-        LightFieldTextures { bind_group, mip_levels }
+        let bytes = crate::gpu::texture_bytes(&color_tex) + crate::gpu::texture_bytes(&data_tex);
+        LightFieldTextures { bind_group, mip_levels, bytes }
     }
 }
 

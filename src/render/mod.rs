@@ -18,7 +18,7 @@ pub use plan::RenderPlan;
 pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
-use crate::budget::GpuTimer;
+use crate::budget::{GpuTimer, PassProbe, PassWork, ProbedPass};
 use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
 use crate::camera::CameraPose;
@@ -73,42 +73,50 @@ impl RenderTargets<'_> {
 }
 
 /// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`), in
-/// the viewport.
+/// the viewport, measured by `probe`.
 fn begin_scene_pass<'e>(
     encoder: &'e mut wgpu::CommandEncoder,
     label: &str,
     targets: &RenderTargets<'_>,
     depth_load: wgpu::LoadOp<f32>,
-    timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
-) -> wgpu::RenderPass<'e> {
-    let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+    probe: Option<PassProbe<'_>>,
+) -> ProbedPass<'e> {
+    let color_attachments = [Some(wgpu::RenderPassColorAttachment {
+        view: targets.color,
+        depth_slice: None,
+        resolve_target: None,
+        ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
+    })];
+    let desc = wgpu::RenderPassDescriptor {
         label: Some(label),
-        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-            view: targets.color,
-            depth_slice: None,
-            resolve_target: None,
-            ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
-        })],
+        color_attachments: &color_attachments,
         depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
             view: targets.depth,
             depth_ops: Some(wgpu::Operations { load: depth_load, store: wgpu::StoreOp::Store }),
             stencil_ops: None,
         }),
-        timestamp_writes,
+        timestamp_writes: None,
         occlusion_query_set: None,
         multiview_mask: None,
-    });
+    };
+    let mut pass = ProbedPass::begin(encoder, desc, probe);
     targets.restrict(&mut pass);
     pass
 }
 
 /// What a frame drew.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct FrameStats {
     /// Terrain chunks and triangles.
     pub terrain: TerrainStats,
     /// Trees drawn.
     pub trees_drawn: u64,
+    /// Draw calls and instances of each pass recorded, in recording order, under the plan's
+    /// pass names.
+    pub passes: Vec<(&'static str, PassWork)>,
+    /// Tree instances the forest pass drew with each mode's pipeline (a tree in the
+    /// crossfade band counts in both modes).
+    pub trees_by_mode: Vec<(&'static str, u64)>,
 }
 
 /// Draws scenes on a host's device.
@@ -257,6 +265,12 @@ impl Renderer {
         }
     }
 
+    /// Bytes of the textures this renderer holds: the shadow maps, the terrain's heights and
+    /// normals, and the species' light fields (not the host's targets).
+    pub fn texture_bytes(&self) -> u64 {
+        self.shadow_map.bytes + self.terrain.texture_bytes() + self.forest.as_ref().map_or(0, |f| f.texture_bytes())
+    }
+
     /// The passes this renderer records, and what it left out.
     pub fn plan(&self) -> &RenderPlan {
         &self.plan
@@ -287,10 +301,11 @@ impl Renderer {
         self.write_frame_uniforms(queue, scene, input, size, shadows);
         let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, size);
         let trees_drawn = self.prepare_forest(queue, scene, input, size);
+        let mut passes = Vec::new();
         if shadows {
             for (k, name) in ["shadow", "shadow_far"].into_iter().enumerate() {
-                let writes = timer.as_deref_mut().map(|t| t.pass(name));
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                let probe = timer.as_deref_mut().map(|t| t.pass(name));
+                let desc = wgpu::RenderPassDescriptor {
                     label: Some(name),
                     color_attachments: &[],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
@@ -298,25 +313,30 @@ impl Renderer {
                         depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
                         stencil_ops: None,
                     }),
-                    timestamp_writes: writes,
+                    timestamp_writes: None,
                     occlusion_query_set: None,
                     multiview_mask: None,
-                });
+                };
+                let mut pass = ProbedPass::begin(encoder, desc, probe);
                 self.terrain.draw_shadow(&mut pass, &self.shadow_frame_bind_groups[k]);
                 if let Some(forest) = &self.forest {
                     forest.draw_shadow(&mut pass, &self.shadow_frame_bind_groups[k]);
                 }
+                passes.push((name, pass.finish()));
             }
         }
-        let sky_writes = timer.as_deref_mut().map(|t| t.pass("sky"));
-        self.sky.record(encoder, targets, &self.frame_bind_group, sky_writes);
-        let terrain_writes = timer.as_deref_mut().map(|t| t.pass("terrain"));
-        self.terrain.record(encoder, targets, &self.frame_bind_group, terrain_writes);
+        let probe = timer.as_deref_mut().map(|t| t.pass("sky"));
+        passes.push(("sky", self.sky.record(encoder, targets, &self.frame_bind_group, probe)));
+        let probe = timer.as_deref_mut().map(|t| t.pass("terrain"));
+        passes.push(("terrain", self.terrain.record(encoder, targets, &self.frame_bind_group, probe)));
+        let mut trees_by_mode = Vec::new();
         if let Some(forest) = &self.forest {
-            let writes = timer.as_deref_mut().map(|t| t.pass("forest"));
-            forest.record(encoder, targets, &self.frame_bind_group, writes);
+            let probe = timer.as_deref_mut().map(|t| t.pass("forest"));
+            let (work, by_mode) = forest.record(encoder, targets, &self.frame_bind_group, probe);
+            passes.push(("forest", work));
+            trees_by_mode = by_mode;
         }
-        FrameStats { terrain, trees_drawn }
+        FrameStats { terrain, trees_drawn, passes, trees_by_mode }
     }
 
     /// Records only the trees, over the colour and depth already in `targets` (which the host
@@ -335,8 +355,8 @@ impl Renderer {
         self.write_frame_uniforms(queue, scene, input, targets.view_size(), false);
         let drawn = self.prepare_forest(queue, scene, input, targets.view_size());
         if let Some(forest) = &self.forest {
-            let writes = timer.map(|t| t.pass("forest"));
-            forest.record(encoder, targets, &self.frame_bind_group, writes);
+            let probe = timer.map(|t| t.pass("forest"));
+            forest.record(encoder, targets, &self.frame_bind_group, probe);
         }
         drawn
     }

@@ -27,6 +27,8 @@ pub struct ShadowMap {
     pub blank: wgpu::TextureView,
     /// Comparison sampler for percentage-closer filtering.
     pub sampler: wgpu::Sampler,
+    /// Bytes of the maps and the stand-in.
+    pub bytes: u64,
 }
 
 impl ShadowMap {
@@ -78,7 +80,8 @@ impl ShadowMap {
             compare: Some(wgpu::CompareFunction::LessEqual),
             ..Default::default()
         });
-        ShadowMap { layers: std::array::from_fn(|k| layer(&map, k as u32)), view: array(&map), blank: array(&blank), sampler }
+        let bytes = crate::gpu::texture_bytes(&map) + crate::gpu::texture_bytes(&blank);
+        ShadowMap { layers: std::array::from_fn(|k| layer(&map, k as u32)), view: array(&map), blank: array(&blank), sampler, bytes }
     }
 }
 

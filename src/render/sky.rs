@@ -50,24 +50,27 @@ impl SkyPass {
         encoder: &mut wgpu::CommandEncoder,
         targets: &super::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
-        timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
-    ) {
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        probe: Option<crate::budget::PassProbe<'_>>,
+    ) -> crate::budget::PassWork {
+        let color_attachments = [Some(wgpu::RenderPassColorAttachment {
+            view: targets.color,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations { load: if targets.viewport.is_some() { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::BLACK) }, store: wgpu::StoreOp::Store },
+        })];
+        let desc = wgpu::RenderPassDescriptor {
             label: Some("sky"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: targets.color,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations { load: if targets.viewport.is_some() { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::BLACK) }, store: wgpu::StoreOp::Store },
-            })],
+            color_attachments: &color_attachments,
             depth_stencil_attachment: None,
-            timestamp_writes,
+            timestamp_writes: None,
             occlusion_query_set: None,
             multiview_mask: None,
-        });
+        };
+        let mut pass = crate::budget::ProbedPass::begin(encoder, desc, probe);
         targets.restrict(&mut pass);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.draw(0..3, 0..1);
+        pass.finish()
     }
 }

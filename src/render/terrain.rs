@@ -46,6 +46,8 @@ pub struct TerrainPass {
     instances: wgpu::Buffer,
     /// Instance range of each level of detail in this frame's instance buffer.
     draws: Vec<(u32, std::ops::Range<u32>)>,
+    /// Bytes of the height and normal textures.
+    texture_bytes: u64,
 }
 
 /// What the terrain pass drew in a frame.
@@ -71,7 +73,8 @@ impl TerrainPass {
     ) -> Self {
         let hm = &terrain.heightmap;
         let size = wgpu::Extent3d { width: hm.width as u32, height: hm.height as u32, depth_or_array_layers: 1 };
-        let texture = |label, format, data: &[u8], bytes_per_texel: u32| {
+        let mut texture_bytes = 0;
+        let mut texture = |label, format, data: &[u8], bytes_per_texel: u32| {
             let t = device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
                 size,
@@ -88,6 +91,7 @@ impl TerrainPass {
                 wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(size.width * bytes_per_texel), rows_per_image: None },
                 size,
             );
+            texture_bytes += crate::gpu::texture_bytes(&t);
             t.create_view(&Default::default())
         };
         let heights = texture("terrain heights", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&hm.heights), 4);
@@ -165,7 +169,12 @@ impl TerrainPass {
         });
         let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format), shaders);
         let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None, shaders);
-        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, instances, draws: Vec::new() }
+        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, instances, draws: Vec::new(), texture_bytes }
+    }
+
+    /// Bytes of the terrain's textures.
+    pub fn texture_bytes(&self) -> u64 {
+        self.texture_bytes
     }
 
     /// Builds the pipelines anew from `shaders`; returns the old ones, for
@@ -296,20 +305,21 @@ impl TerrainPass {
         encoder: &mut wgpu::CommandEncoder,
         targets: &super::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
-        timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
-    ) {
+        probe: Option<crate::budget::PassProbe<'_>>,
+    ) -> crate::budget::PassWork {
         // Reversed Z: depth clears to 0, infinitely far.
-        let mut pass = super::begin_scene_pass(encoder, "terrain", targets, wgpu::LoadOp::Clear(0.0), timestamp_writes);
+        let mut pass = super::begin_scene_pass(encoder, "terrain", targets, wgpu::LoadOp::Clear(0.0), probe);
         self.draw_chunks(&mut pass, &self.pipeline, frame_bind_group);
+        pass.finish()
     }
 
     /// Draws the prepared chunks into the shadow pass (`frame_bind_group` holds the sun's view).
-    pub fn draw_shadow(&self, pass: &mut wgpu::RenderPass<'_>, frame_bind_group: &wgpu::BindGroup) {
+    pub fn draw_shadow(&self, pass: &mut crate::budget::ProbedPass<'_>, frame_bind_group: &wgpu::BindGroup) {
         self.draw_chunks(pass, &self.shadow_pipeline, frame_bind_group);
     }
 
     /// The prepared chunks, one instanced draw per level of detail.
-    fn draw_chunks(&self, pass: &mut wgpu::RenderPass<'_>, pipeline: &wgpu::RenderPipeline, frame_bind_group: &wgpu::BindGroup) {
+    fn draw_chunks(&self, pass: &mut crate::budget::ProbedPass<'_>, pipeline: &wgpu::RenderPipeline, frame_bind_group: &wgpu::BindGroup) {
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);

@@ -11,6 +11,7 @@ use crate::render::FrameInput;
 use crate::scenario::{ImpostorParams, TreeMode};
 use crate::scene::{Scene, Tree};
 use crate::terrain::Frustum;
+use crate::budget::{PassProbe, PassWork, ProbedPass};
 use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -105,7 +106,7 @@ struct SpeciesGpu {
 impl SpeciesGpu {
     /// Draws `list`'s instances with the bound pipeline: as the mesh (`mesh`), or as the 36
     /// vertices of each impostor's proxy cube.
-    fn draw_list(&self, pass: &mut wgpu::RenderPass<'_>, list: &InstanceList, mesh: bool) {
+    fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, mesh: bool) {
         if mesh {
             pass.set_bind_group(1, &self.model.bind_group, &[]);
             pass.set_vertex_buffer(0, self.model.vertices.slice(..));
@@ -207,6 +208,11 @@ impl ForestPass {
         }
     }
 
+    /// Bytes of the species' light field textures.
+    pub fn texture_bytes(&self) -> u64 {
+        self.species.iter().filter_map(|s| s.lightfield.as_ref()).map(|(t, _)| t.bytes).sum()
+    }
+
     /// Replaces species `k`'s mesh and light field after its model changed; the other
     /// species and the pipelines stay.
     pub fn replace_species(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: &LightFieldBake) {
@@ -280,15 +286,21 @@ impl ForestPass {
         drawn
     }
 
-    /// Records the pass over the terrain's colour and depth.
+    /// Records the pass over the terrain's colour and depth; returns its draws and the tree
+    /// instances each mode's pipeline drew.
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
         targets: &crate::render::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
-        timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
-    ) {
-        let mut pass = crate::render::begin_scene_pass(encoder, "forest", targets, wgpu::LoadOp::Load, timestamp_writes);
+        probe: Option<PassProbe<'_>>,
+    ) -> (PassWork, Vec<(&'static str, u64)>) {
+        let mut by_mode: Vec<(&'static str, u64)> = Vec::new();
+        let mut count = |mode: TreeMode, n: u32| match by_mode.iter_mut().find(|(m, _)| *m == mode.name()) {
+            Some((_, total)) => *total += u64::from(n),
+            None => by_mode.push((mode.name(), u64::from(n))),
+        };
+        let mut pass = crate::render::begin_scene_pass(encoder, "forest", targets, wgpu::LoadOp::Load, probe);
         pass.set_bind_group(0, frame_bind_group, &[]);
         for s in &self.species {
             // Every tree pipeline reads the light field: a species without one is not drawn.
@@ -301,6 +313,7 @@ impl ForestPass {
                 if s.near.count > 0 {
                     pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
                     s.draw_list(&mut pass, &s.near, true);
+                    count(TreeMode::Geometry, s.near.count);
                 }
                 continue;
             }
@@ -310,15 +323,17 @@ impl ForestPass {
                 if list.count > 0 {
                     pass.set_pipeline(&self.pipelines[&key]);
                     s.draw_list(&mut pass, list, false);
+                    count(key.0, list.count);
                 }
             }
         }
+        (pass.finish(), by_mode)
     }
 
     /// Draws this frame's trees into the shadow pass (`frame_bind_group` holds the sun's view):
     /// near trees in the main mode, distant ones in the far mode (shadows do not crossfade; a
     /// tree in the band casts both, which is the same shadow twice).
-    pub fn draw_shadow(&self, pass: &mut wgpu::RenderPass<'_>, frame_bind_group: &wgpu::BindGroup) {
+    pub fn draw_shadow(&self, pass: &mut ProbedPass<'_>, frame_bind_group: &wgpu::BindGroup) {
         pass.set_bind_group(0, frame_bind_group, &[]);
         for s in &self.species {
             let Some((textures, _)) = &s.lightfield else {

@@ -1,0 +1,480 @@
+//! A bench run against a baseline: per pass and for the whole frame, the median of the paired
+//! frames' changes in calibration units, its block-bootstrap interval and a verdict; and every
+//! work counter, compared exactly.
+//!
+//! The rules (README, "Guarding the frame budget"):
+//! - Counters are deterministic. A counter whose total over the paired frames changes by more
+//!   than [`COUNTER_TOLERANCE`] is reported with its pass, and more work is a regression on its
+//!   own, with no timing noise at all.
+//! - Times: frame k of the new run is paired with frame k of the baseline (the flythrough is
+//!   deterministic). A row is slower only when the median change exceeds the threshold *and*
+//!   the bootstrap interval lies wholly above zero; faster symmetrically (in log ratio). A
+//!   median beyond the threshold whose interval reaches zero, or a calibration too noisy to
+//!   trust, is "inconclusive".
+//! - Another machine (adapter, driver, CPU, cores, `LP_NUM_THREADS`) makes the time verdicts
+//!   advisory; another adapter or driver makes the counters advisory too. Another size or tree
+//!   mode is a change of workload: it is named, and judged like any other change.
+
+use super::{raw_ms, stats, BenchReport, Testbed};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Exit code of `sylva bench compare` for a regression.
+pub const REGRESSION_EXIT: u8 = 4;
+/// Exit code for an inconclusive comparison (no regression found, but a time could not be judged).
+pub const INCONCLUSIVE_EXIT: u8 = 5;
+/// Relative change of a counter's total that is reported (and decides).
+pub const COUNTER_TOLERANCE: f64 = 0.01;
+/// Fewest paired frames a time verdict is given on.
+pub const MIN_PAIRED_FRAMES: usize = 10;
+
+/// How to judge.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CompareOptions {
+    /// Relative slowdown that counts as a regression (0.15: 15 %).
+    pub threshold: f64,
+    /// Largest calibration coefficient of variation (either run) at which times are judged.
+    pub max_calibration_cv: f64,
+    /// Confidence of the bootstrap interval.
+    pub confidence: f64,
+    /// Bootstrap resamples.
+    pub resamples: usize,
+}
+
+impl Default for CompareOptions {
+    fn default() -> Self {
+        CompareOptions { threshold: 0.15, max_calibration_cv: 0.10, confidence: 0.95, resamples: 2000 }
+    }
+}
+
+/// A row's verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Verdict {
+    /// Within the threshold.
+    Same,
+    /// Faster (or less work) beyond the threshold.
+    Faster,
+    /// Slower (or more work) beyond the threshold.
+    Slower,
+    /// Cannot be decided from these runs.
+    Inconclusive,
+}
+
+impl Verdict {
+    /// The verdict as the table prints it.
+    pub fn word(self) -> &'static str {
+        match self {
+            Verdict::Same => "same",
+            Verdict::Faster => "faster",
+            Verdict::Slower => "slower",
+            Verdict::Inconclusive => "inconclusive",
+        }
+    }
+}
+
+/// One pass's (or the frame's, or the CPU's) times, base against new.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TimeRow {
+    /// Pass name, or "frame" (the wall time).
+    pub name: String,
+    /// Frames paired for it.
+    pub frames: usize,
+    /// Median over those frames, calibration units.
+    pub base_cu: f64,
+    /// Median over those frames, calibration units.
+    pub new_cu: f64,
+    /// Median over those frames, ms (for reading; not judged).
+    pub base_ms: f64,
+    /// Median over those frames, ms.
+    pub new_ms: f64,
+    /// Median of the paired changes new/base − 1.
+    pub change: f64,
+    /// Its bootstrap interval.
+    pub interval: [f64; 2],
+    /// The verdict.
+    pub verdict: Verdict,
+    /// Why, when it is not "same".
+    pub why: String,
+}
+
+/// A counter whose total changed beyond the tolerance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CounterChange {
+    /// Pass ("frame" for the frame's own counters).
+    pub pass: String,
+    /// Counter.
+    pub counter: String,
+    /// Total over the paired frames in the baseline.
+    pub base: u64,
+    /// Total over the paired frames in the new run.
+    pub new: u64,
+    /// new/base − 1; `None` when the baseline had none.
+    pub change: Option<f64>,
+    /// Slower (more work) or faster (less).
+    pub verdict: Verdict,
+}
+
+/// The two runs' calibrations.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationCheck {
+    /// Median calibration time, ms.
+    pub base_median_ms: f64,
+    /// Median calibration time, ms.
+    pub new_median_ms: f64,
+    /// Coefficient of variation.
+    pub base_cv: f64,
+    /// Coefficient of variation.
+    pub new_cv: f64,
+    /// The limit either may reach.
+    pub max_cv: f64,
+    /// Whether either exceeds it (then no time is judged).
+    pub too_noisy: bool,
+}
+
+/// The comparison's result, and its exit code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// No regression.
+    Pass,
+    /// A decisive row is slower, or a decisive counter shows more work.
+    Regression,
+    /// No regression found, but a decisive time could not be judged.
+    Inconclusive,
+}
+
+impl Outcome {
+    /// 0, [`REGRESSION_EXIT`] or [`INCONCLUSIVE_EXIT`].
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Outcome::Pass => 0,
+            Outcome::Regression => REGRESSION_EXIT,
+            Outcome::Inconclusive => INCONCLUSIVE_EXIT,
+        }
+    }
+}
+
+/// The whole comparison, as `compare.json` holds it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// The new run's scenario.
+    pub new_scenario: String,
+    /// The baseline's scenario.
+    pub base_scenario: String,
+    /// The new run's testbed.
+    pub new_testbed: Testbed,
+    /// The baseline's testbed.
+    pub base_testbed: Testbed,
+    /// Where the testbeds differ (empty: the same).
+    pub testbed_differences: Vec<String>,
+    /// Whether the time verdicts are advisory (another machine).
+    pub times_advisory: bool,
+    /// Whether the counter verdicts are advisory (another adapter or driver).
+    pub counters_advisory: bool,
+    /// How it was judged.
+    pub options: CompareOptions,
+    /// Frames present in both runs.
+    pub paired_frames: usize,
+    /// The calibrations.
+    pub calibration: CalibrationCheck,
+    /// Time rows: passes in recording order, then "frame".
+    pub rows: Vec<TimeRow>,
+    /// Counters compared (pass × counter).
+    pub counters_compared: usize,
+    /// Whether every counter was equal in every paired frame.
+    pub counters_identical: bool,
+    /// Counters whose totals changed beyond the tolerance.
+    pub counter_changes: Vec<CounterChange>,
+    /// What regressed, one line each (decisive rows and counters only).
+    pub regressions: Vec<String>,
+    /// The result.
+    pub outcome: Outcome,
+}
+
+/// Sort key of a row name: the passes in recording order, unknown passes after, then "frame".
+pub fn row_order(name: &str) -> (usize, String) {
+    let known = ["shadow", "shadow_far", "sky", "terrain", "forest"];
+    let rank = match name {
+        "frame" => 100,
+        n => known.iter().position(|k| *k == n).unwrap_or(50),
+    };
+    (rank, name.to_owned())
+}
+
+/// A fixed seed per row, so that one pair of files always gives one interval.
+fn seed(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+fn signed_percent(x: f64) -> String {
+    format!("{:+.1}%", 100.0 * x)
+}
+
+/// Compares `new` against `base`. Fails (bad input) when the runs share no frame.
+pub fn compare(new: &BenchReport, base: &BenchReport, opts: &CompareOptions) -> Result<Comparison, String> {
+    let base_by_index: BTreeMap<u64, &super::BenchFrame> = base.frames.iter().map(|f| (f.index, f)).collect();
+    let pairs: Vec<_> = new.frames.iter().filter_map(|n| base_by_index.get(&n.index).map(|b| (*b, n))).collect();
+    if pairs.is_empty() {
+        return Err(format!(
+            "the runs share no frame: the new run measured frames {}..{}, the baseline {}..{}",
+            new.frames[0].index,
+            new.frames[new.frames.len() - 1].index,
+            base.frames[0].index,
+            base.frames[base.frames.len() - 1].index
+        ));
+    }
+    let testbed_differences = base.testbed.differences(&new.testbed);
+    let times_advisory = !base.testbed.machine_differences(&new.testbed).is_empty();
+    let counters_advisory = !base.testbed.same_adapter(&new.testbed);
+    let calibration = CalibrationCheck {
+        base_median_ms: base.calibration.median_ms,
+        new_median_ms: new.calibration.median_ms,
+        base_cv: base.calibration.cv,
+        new_cv: new.calibration.cv,
+        max_cv: opts.max_calibration_cv,
+        too_noisy: base.calibration.cv > opts.max_calibration_cv || new.calibration.cv > opts.max_calibration_cv,
+    };
+
+    let mut names: Vec<String> = pairs.iter().flat_map(|(b, n)| b.normalised.keys().chain(n.normalised.keys()).cloned()).collect();
+    names.sort_by_key(|n| row_order(n));
+    names.dedup();
+    let rows: Vec<TimeRow> = names.iter().map(|name| time_row(name, &pairs, &calibration, opts)).collect();
+
+    // Counters: totals over the paired frames, and whether every frame matched exactly.
+    let mut totals: BTreeMap<(String, String), (u64, u64)> = BTreeMap::new();
+    let mut identical = true;
+    for (b, n) in &pairs {
+        let (bv, nv) = (base.counter_values(b), new.counter_values(n));
+        identical &= bv == nv;
+        for (pass, counter, v) in bv {
+            totals.entry((pass, counter)).or_default().0 += v;
+        }
+        for (pass, counter, v) in nv {
+            totals.entry((pass, counter)).or_default().1 += v;
+        }
+    }
+    let counter_changes: Vec<CounterChange> = totals
+        .iter()
+        .filter_map(|((pass, counter), &(b, n))| {
+            let change = (b > 0).then(|| n as f64 / b as f64 - 1.0);
+            let beyond = match change {
+                Some(c) => c.abs() > COUNTER_TOLERANCE,
+                None => n > 0,
+            };
+            beyond.then(|| CounterChange {
+                pass: pass.clone(),
+                counter: counter.clone(),
+                base: b,
+                new: n,
+                change,
+                verdict: if n > b { Verdict::Slower } else { Verdict::Faster },
+            })
+        })
+        .collect();
+
+    let mut regressions = Vec::new();
+    if !times_advisory {
+        for r in rows.iter().filter(|r| r.verdict == Verdict::Slower) {
+            regressions.push(format!("{}: time {} (interval {}..{})", r.name, signed_percent(r.change), signed_percent(r.interval[0]), signed_percent(r.interval[1])));
+        }
+    }
+    if !counters_advisory {
+        for c in counter_changes.iter().filter(|c| c.verdict == Verdict::Slower) {
+            regressions.push(format!("{}: {} {} → {} ({})", c.pass, c.counter, c.base, c.new, c.change.map_or("new".to_owned(), signed_percent)));
+        }
+    }
+    let inconclusive = !times_advisory && rows.iter().any(|r| r.verdict == Verdict::Inconclusive);
+    let outcome = if !regressions.is_empty() {
+        Outcome::Regression
+    } else if inconclusive {
+        Outcome::Inconclusive
+    } else {
+        Outcome::Pass
+    };
+    Ok(Comparison {
+        new_scenario: new.scenario.clone(),
+        base_scenario: base.scenario.clone(),
+        new_testbed: new.testbed.clone(),
+        base_testbed: base.testbed.clone(),
+        testbed_differences,
+        times_advisory,
+        counters_advisory,
+        options: *opts,
+        paired_frames: pairs.len(),
+        calibration,
+        rows,
+        counters_compared: totals.len(),
+        counters_identical: identical,
+        counter_changes,
+        regressions,
+        outcome,
+    })
+}
+
+/// One time row over the frames in which both runs have it.
+fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], calibration: &CalibrationCheck, opts: &CompareOptions) -> TimeRow {
+    let mut base_cu = Vec::new();
+    let mut new_cu = Vec::new();
+    let mut base_ms = Vec::new();
+    let mut new_ms = Vec::new();
+    let mut log_changes = Vec::new();
+    for (b, n) in pairs {
+        if let (Some(&x), Some(&y)) = (b.normalised.get(name), n.normalised.get(name)) {
+            if x > 0.0 && y > 0.0 {
+                log_changes.push((y / x).ln());
+                base_cu.push(x);
+                new_cu.push(y);
+                base_ms.extend(raw_ms(b, name));
+                new_ms.extend(raw_ms(n, name));
+            }
+        }
+    }
+    let frames = log_changes.len();
+    let (lo, hi) = stats::bootstrap_median_interval(&log_changes, stats::block_length(frames), opts.resamples, opts.confidence, seed(name));
+    let m = stats::median(&mut log_changes.clone());
+    let t = opts.threshold.ln_1p();
+    let (verdict, why) = if calibration.too_noisy {
+        let cv = calibration.base_cv.max(calibration.new_cv);
+        (Verdict::Inconclusive, format!("calibration too noisy (CV {:.1}% > {:.1}%)", 100.0 * cv, 100.0 * calibration.max_cv))
+    } else if frames < MIN_PAIRED_FRAMES {
+        (Verdict::Inconclusive, format!("only {frames} paired frames (at least {MIN_PAIRED_FRAMES} are needed)"))
+    } else if m > t {
+        if lo > 0.0 { (Verdict::Slower, String::new()) } else { (Verdict::Inconclusive, "beyond the threshold, but the interval reaches zero".into()) }
+    } else if m < -t {
+        if hi < 0.0 { (Verdict::Faster, String::new()) } else { (Verdict::Inconclusive, "beyond the threshold, but the interval reaches zero".into()) }
+    } else {
+        (Verdict::Same, String::new())
+    };
+    TimeRow {
+        name: name.to_owned(),
+        frames,
+        base_cu: stats::median(&mut base_cu),
+        new_cu: stats::median(&mut new_cu),
+        base_ms: stats::median(&mut base_ms),
+        new_ms: stats::median(&mut new_ms),
+        change: m.exp_m1(),
+        interval: [lo.exp_m1(), hi.exp_m1()],
+        verdict,
+        why,
+    }
+}
+
+impl Comparison {
+    fn verdict_text(&self, r: &TimeRow) -> String {
+        let mut v = r.verdict.word().to_owned();
+        if self.times_advisory {
+            v.push_str(" (advisory)");
+        }
+        if !r.why.is_empty() {
+            v.push_str(&format!(": {}", r.why));
+        }
+        v
+    }
+
+    fn outcome_text(&self) -> String {
+        match self.outcome {
+            Outcome::Pass => format!("no regression (exit 0){}", if self.times_advisory { "; times advisory: another testbed" } else { "" }),
+            Outcome::Regression => format!("REGRESSION (exit {REGRESSION_EXIT}): {}", self.regressions.join("; ")),
+            Outcome::Inconclusive => format!("inconclusive (exit {INCONCLUSIVE_EXIT}): no regression found, but not every time could be judged"),
+        }
+    }
+
+    fn header_lines(&self) -> Vec<String> {
+        let t = &self.new_testbed;
+        let mut lines = vec![format!(
+            "{} paired frames of {} against {}; threshold {:.0}%, {:.0}% intervals",
+            self.paired_frames,
+            self.new_scenario,
+            self.base_scenario,
+            100.0 * self.options.threshold,
+            100.0 * self.options.confidence
+        )];
+        if self.testbed_differences.is_empty() {
+            lines.push(format!("testbed: the same ({}, {}, {}, {} cores, {}x{}, {})", t.adapter, t.driver, t.cpu, t.cores, t.size[0], t.size[1], t.trees_mode));
+        } else if !self.times_advisory {
+            lines.push(format!("testbed: the same machine; the workload differs ({}), and is judged as a change", self.testbed_differences.join("; ")));
+        } else {
+            lines.push(format!(
+                "testbed differs ({}): time verdicts are advisory{}",
+                self.testbed_differences.join("; "),
+                if self.counters_advisory { ", and so are the counters" } else { "; the counters still decide" }
+            ));
+        }
+        let c = &self.calibration;
+        lines.push(format!(
+            "calibration: base {:.3} ms (CV {:.1}%), new {:.3} ms (CV {:.1}%), limit {:.0}%{}",
+            c.base_median_ms,
+            100.0 * c.base_cv,
+            c.new_median_ms,
+            100.0 * c.new_cv,
+            100.0 * c.max_cv,
+            if c.too_noisy { ": too noisy, times not judged" } else { "" }
+        ));
+        lines
+    }
+
+    fn counter_lines(&self) -> Vec<String> {
+        let mut lines = vec![format!(
+            "counters: {} compared, {}{}",
+            self.counters_compared,
+            if self.counters_identical { "identical in every frame".to_owned() } else { format!("{} changed beyond {:.0}%", self.counter_changes.len(), 100.0 * COUNTER_TOLERANCE) },
+            if self.counters_advisory { " (advisory)" } else { "" }
+        )];
+        for c in &self.counter_changes {
+            lines.push(format!(
+                "{} {}: {} → {} ({}): {}",
+                c.pass,
+                c.counter,
+                c.base,
+                c.new,
+                c.change.map_or("new".to_owned(), signed_percent),
+                if c.verdict == Verdict::Slower { "more work" } else { "less work" }
+            ));
+        }
+        lines
+    }
+
+    /// The table `sylva bench compare` prints.
+    pub fn text(&self) -> String {
+        let mut s = self.header_lines().join("\n");
+        s.push_str(&format!("\n{:<12} {:>10} {:>10} {:>9}  {:<18} {}\n", "pass", "base (cu)", "new (cu)", "change", "interval", "verdict"));
+        for r in &self.rows {
+            let interval = format!("[{}, {}]", signed_percent(r.interval[0]), signed_percent(r.interval[1]));
+            s.push_str(&format!("{:<12} {:>10.3} {:>10.3} {:>9}  {:<18} {}\n", r.name, r.base_cu, r.new_cu, signed_percent(r.change), interval, self.verdict_text(r)));
+        }
+        for line in self.counter_lines() {
+            s.push_str(&format!("{line}\n"));
+        }
+        s.push_str(&format!("result: {}", self.outcome_text()));
+        s
+    }
+
+    /// The same as a markdown table, for CI summaries.
+    pub fn markdown(&self) -> String {
+        let mut s = format!("### sylva bench: {}\n\n", self.outcome_text());
+        for line in self.header_lines() {
+            s.push_str(&format!("- {line}\n"));
+        }
+        s.push_str("\n| pass | base (cu) | new (cu) | base (ms) | new (ms) | change | interval | verdict |\n|---|---:|---:|---:|---:|---:|---|---|\n");
+        for r in &self.rows {
+            s.push_str(&format!(
+                "| {} | {:.3} | {:.3} | {:.2} | {:.2} | {} | {} … {} | {} |\n",
+                r.name,
+                r.base_cu,
+                r.new_cu,
+                r.base_ms,
+                r.new_ms,
+                signed_percent(r.change),
+                signed_percent(r.interval[0]),
+                signed_percent(r.interval[1]),
+                self.verdict_text(r)
+            ));
+        }
+        s.push('\n');
+        for (k, line) in self.counter_lines().into_iter().enumerate() {
+            s.push_str(&if k == 0 { format!("{line}\n\n") } else { format!("- {line}\n") });
+        }
+        s
+    }
+}
