@@ -1,10 +1,12 @@
 // The bench's calibration workload (`sylva bench`): a fixed full-screen pass with a known mix
-// of work, standing in for the forest's per-pixel reconstruction loops. Per pixel: 16
+// of work, standing in for the forest's per-pixel reconstruction loops. Per pixel: 8
 // dependent filtered fetches from a mip-mapped 2D array (each fetch's coordinates depend on
 // the one before, as the iterative and ray-cast steps do) and about 12 arithmetic operations
 // and one exp2 and one sin per fetch. Its time says how fast this machine runs shaders at
 // this moment; the bench divides every pass's time by it. Never change it without
-// re-blessing every baseline: its time is the unit all stored times are in.
+// re-blessing every baseline: its time is the unit all stored times are in. It is
+// self-contained on purpose (its own full-screen triangle, no shared include), so that no
+// edit to the renderer's shader files can change the unit.
 
 @group(0) @binding(0) var noise: texture_2d_array<f32>;
 @group(0) @binding(1) var noise_sampler: sampler;

@@ -12,9 +12,9 @@ use sylva::bench::{default_baseline_path, plot, BenchReport};
 /// Runs `args`; returns the exit code (compare's verdict, else 0).
 pub fn run(args: BenchArgs) -> anyhow::Result<u8> {
     match args.action {
-        Some(BenchAction::Compare { new, base, threshold, max_calibration_cv, out }) => {
+        Some(BenchAction::Compare { new, base, threshold, max_calibration_cv, max_calibration_shift, out }) => {
             let (new_report, base_report) = (BenchReport::load(&new)?, BenchReport::load(&base)?);
-            let opts = CompareOptions { threshold, max_calibration_cv, ..CompareOptions::default() };
+            let opts = CompareOptions { threshold, max_calibration_cv, max_calibration_shift, ..CompareOptions::default() };
             let cmp = compare(&new_report, &base_report, &opts).map_err(|e| InputError(format!("{} against {}: {e}", new.display(), base.display())))?;
             println!("new {} against base {}", new.display(), base.display());
             println!("{}", cmp.text());

@@ -109,6 +109,7 @@ pub fn bench(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], op
     // The calibration's steadiness over the measured part of the run.
     let mut steady: Vec<f64> = samples.iter().filter(|s| s.before_frame >= opts.warmup).map(|s| s.ms).collect();
     let cv = crate::bench::stats::coefficient_of_variation(&steady);
+    let robust_cv = crate::bench::stats::robust_cv(&steady);
     let median_ms = crate::bench::stats::median(&mut steady);
     let report = BenchReport {
         format: FORMAT,
@@ -118,7 +119,7 @@ pub fn bench(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], op
         warmup: opts.warmup,
         pipeline_statistics,
         texture_bytes: flight.renderer().texture_bytes(),
-        calibration: CalibrationSummary { every_frames: every, repeats: REPEATS, median_ms, cv, samples },
+        calibration: CalibrationSummary { every_frames: every, repeats: REPEATS, median_ms, cv, robust_cv, samples },
         frames: measured,
     };
     std::fs::create_dir_all(&opts.out_dir).map_err(|source| FlyError::Write { path: opts.out_dir.clone(), source })?;

@@ -10,7 +10,10 @@
 //!   deterministic). A row is slower only when the median change exceeds the threshold *and*
 //!   the bootstrap interval lies wholly above zero; faster symmetrically (in log ratio). A
 //!   median beyond the threshold whose interval reaches zero, or a calibration too noisy to
-//!   trust, is "inconclusive".
+//!   trust, is "inconclusive". So is a calibration that moved between the runs by more than
+//!   [`CompareOptions::max_calibration_shift`]: under a sustained load the calibration slows
+//!   somewhat more than short passes do (measured: 1.95× against 1.6–1.9× with two busy
+//!   threads on two cores), so a large shift over-corrects, and the gate does not guess.
 //! - Another machine (adapter, driver, CPU, cores, `LP_NUM_THREADS`) makes the time verdicts
 //!   advisory; another adapter or driver makes the counters advisory too. Another size or tree
 //!   mode is a change of workload: it is named, and judged like any other change.
@@ -33,8 +36,12 @@ pub const MIN_PAIRED_FRAMES: usize = 10;
 pub struct CompareOptions {
     /// Relative slowdown that counts as a regression (0.15: 15 %).
     pub threshold: f64,
-    /// Largest calibration coefficient of variation (either run) at which times are judged.
+    /// Largest robust coefficient of variation of the calibration (either run) at which times
+    /// are judged.
     pub max_calibration_cv: f64,
+    /// Largest change of the calibration's median between the runs at which times are judged
+    /// (0.25: the new run's calibration within 1/1.25 and 1.25 times the baseline's).
+    pub max_calibration_shift: f64,
     /// Confidence of the bootstrap interval.
     pub confidence: f64,
     /// Bootstrap resamples.
@@ -43,7 +50,7 @@ pub struct CompareOptions {
 
 impl Default for CompareOptions {
     fn default() -> Self {
-        CompareOptions { threshold: 0.15, max_calibration_cv: 0.10, confidence: 0.95, resamples: 2000 }
+        CompareOptions { threshold: 0.15, max_calibration_cv: 0.05, max_calibration_shift: 0.25, confidence: 0.95, resamples: 2000 }
     }
 }
 
@@ -122,13 +129,21 @@ pub struct CalibrationCheck {
     pub base_median_ms: f64,
     /// Median calibration time, ms.
     pub new_median_ms: f64,
-    /// Coefficient of variation.
+    /// Robust coefficient of variation (the one judged).
     pub base_cv: f64,
-    /// Coefficient of variation.
+    /// Robust coefficient of variation (the one judged).
     pub new_cv: f64,
+    /// Plain coefficient of variation, for reading.
+    pub base_plain_cv: f64,
+    /// Plain coefficient of variation, for reading.
+    pub new_plain_cv: f64,
     /// The limit either may reach.
     pub max_cv: f64,
-    /// Whether either exceeds it (then no time is judged).
+    /// new median / base median − 1.
+    pub shift: f64,
+    /// The limit of its size (in log ratio, so that 1.25× and 1/1.25× are alike).
+    pub max_shift: f64,
+    /// Whether a CV or the shift exceeds its limit (then no time is judged).
     pub too_noisy: bool,
 }
 
@@ -227,13 +242,19 @@ pub fn compare(new: &BenchReport, base: &BenchReport, opts: &CompareOptions) -> 
     let testbed_differences = base.testbed.differences(&new.testbed);
     let times_advisory = !base.testbed.machine_differences(&new.testbed).is_empty();
     let counters_advisory = !base.testbed.same_adapter(&new.testbed);
+    let shift = new.calibration.median_ms / base.calibration.median_ms.max(1e-9) - 1.0;
+    let shifted = shift.ln_1p().abs() > opts.max_calibration_shift.ln_1p() || !shift.is_finite();
     let calibration = CalibrationCheck {
         base_median_ms: base.calibration.median_ms,
         new_median_ms: new.calibration.median_ms,
-        base_cv: base.calibration.cv,
-        new_cv: new.calibration.cv,
+        base_cv: base.calibration.robust_cv,
+        new_cv: new.calibration.robust_cv,
+        base_plain_cv: base.calibration.cv,
+        new_plain_cv: new.calibration.cv,
         max_cv: opts.max_calibration_cv,
-        too_noisy: base.calibration.cv > opts.max_calibration_cv || new.calibration.cv > opts.max_calibration_cv,
+        shift,
+        max_shift: opts.max_calibration_shift,
+        too_noisy: base.calibration.robust_cv > opts.max_calibration_cv || new.calibration.robust_cv > opts.max_calibration_cv || shifted,
     };
 
     let mut names: Vec<String> = pairs.iter().flat_map(|(b, n)| b.normalised.keys().chain(n.normalised.keys()).cloned()).collect();
@@ -335,8 +356,7 @@ fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], cali
     let m = stats::median(&mut log_changes.clone());
     let t = opts.threshold.ln_1p();
     let (verdict, why) = if calibration.too_noisy {
-        let cv = calibration.base_cv.max(calibration.new_cv);
-        (Verdict::Inconclusive, format!("calibration too noisy (CV {:.1}% > {:.1}%)", 100.0 * cv, 100.0 * calibration.max_cv))
+        (Verdict::Inconclusive, calibration.why())
     } else if frames < MIN_PAIRED_FRAMES {
         (Verdict::Inconclusive, format!("only {frames} paired frames (at least {MIN_PAIRED_FRAMES} are needed)"))
     } else if m > t {
@@ -357,6 +377,18 @@ fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], cali
         interval: [lo.exp_m1(), hi.exp_m1()],
         verdict,
         why,
+    }
+}
+
+impl CalibrationCheck {
+    /// Why times are not judged, when they are not.
+    fn why(&self) -> String {
+        let cv = self.base_cv.max(self.new_cv);
+        if cv > self.max_cv {
+            format!("calibration too noisy (robust CV {:.1}% > {:.0}%)", 100.0 * cv, 100.0 * self.max_cv)
+        } else {
+            format!("the machine changed between the runs (calibration {} > ±{:.0}%)", signed_percent(self.shift), 100.0 * self.max_shift)
+        }
     }
 }
 
@@ -403,13 +435,17 @@ impl Comparison {
         }
         let c = &self.calibration;
         lines.push(format!(
-            "calibration: base {:.3} ms (CV {:.1}%), new {:.3} ms (CV {:.1}%), limit {:.0}%{}",
+            "calibration: base {:.3} ms (robust CV {:.1}%, CV {:.1}%), new {:.3} ms (robust CV {:.1}%, CV {:.1}%, shift {}); limits: robust CV {:.0}%, shift ±{:.0}%{}",
             c.base_median_ms,
             100.0 * c.base_cv,
+            100.0 * c.base_plain_cv,
             c.new_median_ms,
             100.0 * c.new_cv,
+            100.0 * c.new_plain_cv,
+            signed_percent(c.shift),
             100.0 * c.max_cv,
-            if c.too_noisy { ": too noisy, times not judged" } else { "" }
+            100.0 * c.max_shift,
+            if c.too_noisy { format!(": {}, times not judged", c.why()) } else { String::new() }
         ));
         lines
     }

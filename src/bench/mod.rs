@@ -168,6 +168,9 @@ pub struct CalibrationSummary {
     pub median_ms: f64,
     /// Coefficient of variation of those samples: how steady the machine was.
     pub cv: f64,
+    /// Their robust coefficient of variation (median absolute deviation): how steady the
+    /// machine was most of the time. The gate judges noise by this one.
+    pub robust_cv: f64,
     /// Every measurement, warm-up included.
     pub samples: Vec<CalibrationSample>,
 }
@@ -300,7 +303,7 @@ impl BenchReport {
         let rows: Vec<String> = self.medians().iter().map(|(row, ms, cu)| format!("{row} {ms:.2} ms = {cu:.3} cu")).collect();
         let trees = self.frames.iter().map(|f| f.trees_drawn as f64).sum::<f64>() / self.frames.len().max(1) as f64;
         format!(
-            "bench of {} on {} ({}), {}x{}, trees {}: {} frames measured after {} warm-up frames; calibration median {:.3} ms, CV {:.1}% over {} samples; medians: {}; {} trees in view a frame, {:.1} MiB of textures, pipeline statistics {}",
+            "bench of {} on {} ({}), {}x{}, trees {}: {} frames measured after {} warm-up frames; calibration median {:.3} ms, CV {:.1}% (robust {:.1}%) over {} samples; medians: {}; {} trees in view a frame, {:.1} MiB of textures, pipeline statistics {}",
             self.scenario,
             self.testbed.adapter,
             self.testbed.driver,
@@ -311,6 +314,7 @@ impl BenchReport {
             self.warmup,
             c.median_ms,
             100.0 * c.cv,
+            100.0 * c.robust_cv,
             c.samples.iter().filter(|s| s.before_frame >= self.warmup).count(),
             rows.join(", "),
             trees.round(),

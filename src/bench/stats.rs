@@ -34,6 +34,19 @@ pub fn coefficient_of_variation(values: &[f64]) -> f64 {
     var.sqrt() / mean.abs()
 }
 
+/// The robust coefficient of variation: 1.4826 × the median absolute deviation over the
+/// median (for normal noise it equals the CV). A few disturbed samples, which inflate the
+/// CV, barely move it; 0 for no values or a zero median.
+pub fn robust_cv(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    let m = median(&mut v);
+    if m == 0.0 {
+        return 0.0;
+    }
+    let mut deviations: Vec<f64> = values.iter().map(|x| (x - m).abs()).collect();
+    1.4826 * median(&mut deviations) / m.abs()
+}
+
 /// Block length for `n` paired frames: √n, at least 2 (a common choice for the moving-block
 /// bootstrap of a median).
 pub fn block_length(n: usize) -> usize {
@@ -80,6 +93,12 @@ mod tests {
         let v = [2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0];
         assert!((coefficient_of_variation(&v) - (32.0f64 / 7.0).sqrt() / 5.0).abs() < 1e-12);
         assert_eq!(coefficient_of_variation(&[1.0]), 0.0);
+        // Median 10, absolute deviations 0, 0, 1, 1, 10: MAD 1. One sample twice as slow
+        // makes the CV 57 % and the robust CV 15 %.
+        let disturbed = [10.0, 10.0, 9.0, 11.0, 20.0];
+        assert!((robust_cv(&disturbed) - 0.14826).abs() < 1e-12);
+        assert!(coefficient_of_variation(&disturbed) > 0.35);
+        assert_eq!(robust_cv(&[]), 0.0);
         assert_eq!(block_length(196), 14);
         assert_eq!(block_length(1), 2);
     }

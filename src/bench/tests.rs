@@ -64,7 +64,7 @@ fn run(seed: u64, jitter: f64, forest_factor: f64, instance_factor: f64, cv: f64
         warmup: 10,
         pipeline_statistics: true,
         texture_bytes: 70 << 20,
-        calibration: CalibrationSummary { every_frames: 4, repeats: 3, median_ms: 14.0, cv, samples: Vec::new() },
+        calibration: CalibrationSummary { every_frames: 4, repeats: 3, median_ms: 14.0, cv: 2.0 * cv, robust_cv: cv, samples: Vec::new() },
         frames,
     }
 }
@@ -140,6 +140,14 @@ fn a_noisy_calibration_gives_inconclusive_never_slower() {
         assert_eq!(c.outcome, Outcome::Inconclusive);
         assert_eq!(c.outcome.exit_code(), INCONCLUSIVE_EXIT);
     }
+    // A calibration that moved by more than 25 % between the runs (a sustained load).
+    let mut loaded = run(2, 0.2, 1.0, 1.0, 0.01);
+    loaded.calibration.median_ms = 14.0 * 1.9;
+    let c = compare(&loaded, &base, &opts).unwrap();
+    assert!(c.calibration.too_noisy && c.outcome == Outcome::Inconclusive, "{}", c.text());
+    assert!(c.text().contains("the machine changed between the runs"), "{}", c.text());
+    loaded.calibration.median_ms = 14.0 * 1.2;
+    assert_eq!(compare(&loaded, &base, &opts).unwrap().outcome, Outcome::Pass);
     // Times beyond the threshold that the interval cannot separate from zero: very noisy
     // frames (±150 %) around a 20 % slowdown.
     let c = compare(&run(2, 3.0, 1.2, 1.0, 0.01), &run(1, 3.0, 1.0, 1.0, 0.01), &opts).unwrap();
