@@ -8,10 +8,10 @@ use std::fmt::Write;
 
 const WIDTH: f64 = 760.0;
 const PANEL_H: f64 = 120.0;
-const LEFT: f64 = 70.0;
+const LEFT: f64 = 50.0;
 const RIGHT: f64 = 180.0;
 const TOP: f64 = 30.0;
-const GAP: f64 = 28.0;
+const GAP: f64 = 36.0;
 
 /// One run's (frame, cu) points of `row`.
 fn series(report: &BenchReport, row: &str) -> Vec<(f64, f64)> {
@@ -29,7 +29,7 @@ fn polyline(points: &[(f64, f64)], x: impl Fn(f64) -> f64, y: impl Fn(f64) -> f6
 /// The SVG document for `cmp`, drawn from the runs it compared.
 pub fn svg(cmp: &Comparison, new: &BenchReport, base: &BenchReport) -> String {
     let rows = &cmp.rows;
-    let height = TOP + rows.len() as f64 * (PANEL_H + GAP) + 20.0;
+    let height = TOP + 14.0 + rows.len() as f64 * (PANEL_H + GAP);
     let mut s = String::new();
     let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height}" font-family="sans-serif" font-size="11">"#);
     let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
@@ -42,14 +42,16 @@ pub fn svg(cmp: &Comparison, new: &BenchReport, base: &BenchReport) -> String {
     let plot_w = WIDTH - LEFT - RIGHT;
     let x = |f: f64| LEFT + (f - x0) / (x1 - x0).max(1.0) * plot_w;
     for (k, row) in rows.iter().enumerate() {
-        let top = TOP + k as f64 * (PANEL_H + GAP);
+        let top = TOP + 14.0 + k as f64 * (PANEL_H + GAP);
         let (b, n) = (series(base, &row.name), series(new, &row.name));
         let y_max = b.iter().chain(&n).map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
         let y = |v: f64| top + PANEL_H - v / y_max * PANEL_H;
         let _ = writeln!(s, r##"<rect x="{LEFT}" y="{top}" width="{plot_w}" height="{PANEL_H}" fill="none" stroke="#cccccc"/>"##);
         let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="end">{:.2}</text>"#, LEFT - 4.0, top + 10.0, y_max);
         let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="end">0</text>"#, LEFT - 4.0, top + PANEL_H);
-        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="end" font-weight="bold">{}</text>"#, LEFT - 4.0, top + PANEL_H / 2.0, row.name);
+        let _ = writeln!(s, r#"<text x="{LEFT}" y="{}" font-weight="bold">{}</text>"#, top - 5.0, row.name);
+        let _ = writeln!(s, r##"<text x="{LEFT}" y="{}" fill="#666666">frame {x0:.0}</text>"##, top + PANEL_H + 13.0);
+        let _ = writeln!(s, r##"<text x="{}" y="{}" text-anchor="end" fill="#666666">frame {x1:.0}</text>"##, LEFT + plot_w, top + PANEL_H + 13.0);
         let _ = writeln!(s, "{}", polyline(&b, x, y, "#888888", r#" stroke-dasharray="4 3""#));
         let _ = writeln!(s, "{}", polyline(&n, x, y, "#1f5fbf", ""));
         let label = format!("{} {:+.1}%", row.verdict.word(), 100.0 * row.change);
@@ -64,7 +66,6 @@ pub fn svg(cmp: &Comparison, new: &BenchReport, base: &BenchReport) -> String {
         }
         let _ = writeln!(s, r#"<text x="{}" y="{}" fill="{colour}">{label}</text>"#, lx + 14.0, top + PANEL_H / 2.0 + 4.0);
     }
-    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">frame</text>"#, LEFT + plot_w / 2.0, height - 6.0);
     s.push_str("</svg>\n");
     s
 }
