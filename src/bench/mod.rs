@@ -12,6 +12,7 @@ pub mod calibration;
 pub mod compare;
 pub mod plot;
 pub mod stats;
+mod table;
 #[cfg(test)]
 mod tests;
 
