@@ -231,6 +231,9 @@ pub(super) fn signed_percent(x: f64) -> String {
 pub fn compare(new: &BenchReport, base: &BenchReport, opts: &CompareOptions) -> Result<Comparison, String> {
     let base_by_index: BTreeMap<u64, &super::BenchFrame> = base.frames.iter().map(|f| (f.index, f)).collect();
     let pairs: Vec<_> = new.frames.iter().filter_map(|n| base_by_index.get(&n.index).map(|b| (*b, n))).collect();
+    if new.frames.is_empty() || base.frames.is_empty() {
+        return Err("a run holds no measured frames".into());
+    }
     if pairs.is_empty() {
         return Err(format!(
             "the runs share no frame: the new run measured frames {}..{}, the baseline {}..{}",
@@ -342,14 +345,15 @@ fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], cali
     let mut new_ms = Vec::new();
     let mut log_changes = Vec::new();
     for (b, n) in pairs {
-        if let (Some(&x), Some(&y)) = (b.normalised.get(name), n.normalised.get(name)) {
-            if x > 0.0 && y > 0.0 {
-                log_changes.push((y / x).ln());
-                base_cu.push(x);
-                new_cu.push(y);
-                base_ms.extend(raw_ms(b, name));
-                new_ms.extend(raw_ms(n, name));
-            }
+        if let (Some(&x), Some(&y)) = (b.normalised.get(name), n.normalised.get(name))
+            && x > 0.0
+            && y > 0.0
+        {
+            log_changes.push((y / x).ln());
+            base_cu.push(x);
+            new_cu.push(y);
+            base_ms.extend(raw_ms(b, name));
+            new_ms.extend(raw_ms(n, name));
         }
     }
     let frames = log_changes.len();

@@ -189,6 +189,8 @@ fn runs_without_a_frame_in_common_are_refused() {
     later.frames.iter_mut().for_each(|f| f.index += 1000);
     let err = compare(&later, &base, &CompareOptions::default()).unwrap_err();
     assert!(err.contains("share no frame"), "{err}");
+    later.frames.clear();
+    assert!(compare(&later, &base, &CompareOptions::default()).is_err());
 }
 
 #[test]
