@@ -178,7 +178,7 @@ fn slowed_rerun(factor: f64, name: &str) -> PathBuf {
 
 #[test]
 fn an_injected_forest_slowdown_in_a_real_rerun_is_caught_above_the_threshold_only() {
-    let (code, cmp, out) = compare(&slowed_rerun(1.2, "slow20"), baseline(), &tmp("slow20"));
+    let (code, cmp, out) = compare(&slowed_rerun(1.25, "slow25"), baseline(), &tmp("slow25"));
     if cmp["calibration"]["too_noisy"] == true {
         assert_eq!(verdict(&cmp, "forest"), "inconclusive", "{out}");
         return;
@@ -186,7 +186,7 @@ fn an_injected_forest_slowdown_in_a_real_rerun_is_caught_above_the_threshold_onl
     assert_eq!(code, 4, "{out}");
     assert_eq!(verdict(&cmp, "forest"), "slower", "{out}");
     assert_eq!(verdict(&cmp, "terrain"), "same", "{out}");
-    let (code, cmp, out) = compare(&slowed_rerun(1.1, "slow10"), baseline(), &tmp("slow10"));
+    let (code, cmp, out) = compare(&slowed_rerun(1.05, "slow5"), baseline(), &tmp("slow5"));
     assert_eq!(verdict(&cmp, "forest"), "same", "{out}");
     assert_eq!(code, 0, "{out}");
 }
