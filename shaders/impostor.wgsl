@@ -68,6 +68,35 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     return out;
 }
 
+// A camera-facing card through the tree's centre, just large enough to hold its sphere's
+// silhouette (half side r·d/√(d² − r²) at distance d): corner k of 6. For distant trees only.
+@vertex
+fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
+    let radius = species.sphere.w * inst.height;
+    let centre = inst.base + rotate_yaw(species.sphere.xyz * inst.height, inst.yaw);
+    let d = length(centre);
+    let v = centre / max(d, 1e-3);
+    var up = vec3<f32>(0.0, 0.0, 1.0);
+    if (abs(v.z) > 0.99) {
+        up = vec3<f32>(0.0, 1.0, 0.0);
+    }
+    let right = normalize(cross(v, up));
+    let top = cross(right, v);
+    let half = radius * d / sqrt(max(d * d - radius * radius, 1e-6 * d * d));
+    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
+    let c = corners[k % 6u];
+    let rel = centre + (c.x * right + c.y * top) * half;
+    var out: ProxyOut;
+    out.position = frame.view_proj * vec4<f32>(rel, 1.0);
+    out.rel_pos = rel;
+    out.centre = centre;
+    out.radius = radius;
+    out.yaw = inst.yaw;
+    out.lod = mip_level(centre, radius);
+    out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
+    return out;
+}
+
 // One baked view seen at a local point.
 struct ViewSample {
     // Colour premultiplied by coverage, coverage in alpha.

@@ -276,9 +276,18 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     let input = view_from(&f.scene, DVec3::new(0.6, -0.8, 0.5));
     let distance = input.camera.position.distance(f.scene.species[0].model.bounds().center.as_dvec3() * TREE_HEIGHT_M);
     let (hybrid, billboard) = (render(&f, TreeMode::Hybrid, &input), render(&f, TreeMode::Billboard, &input));
-    // Before the band the near mode draws alone, after it the far mode does.
+    // Before the band the near mode draws alone, after it the far mode does. Past the band the
+    // far mode draws each tree on a camera-facing card instead of the cube the billboard mode
+    // uses up close: the same rays to the last bits, except a few silhouette pixels whose
+    // interpolated ray differs in its last bit and flips the coverage test. None is the near mode's.
     assert!(render_with_far(&f, distance * 2.0, &input).image == hybrid.image);
-    assert!(render_with_far(&f, distance * 0.5, &input).image == billboard.image);
+    let far_only = render_with_far(&f, distance * 0.5, &input);
+    let covered = billboard.image.pixels().filter(|p| p[3] > 0).count();
+    let differing: Vec<_> =
+        far_only.image.pixels().zip(billboard.image.pixels()).zip(hybrid.image.pixels()).filter(|((m, b), _)| m != b).collect();
+    eprintln!("past the band: {} of {covered} covered pixels differ from the billboard mode's", differing.len());
+    assert!(differing.len() * 200 <= covered, "{} of {covered} pixels differ from the billboard mode's", differing.len());
+    assert!(differing.iter().all(|((m, _), h)| m != h), "a pixel past the band is the near mode's");
     // Halfway through the band (it spans 0.8–1.0 of the far distance) each pixel comes from one
     // of the two, about half from each: no tree appears or vanishes at once.
     let mid = render_with_far(&f, distance / 0.9, &input);

@@ -106,7 +106,7 @@ struct SpeciesGpu {
 impl SpeciesGpu {
     /// Draws `list`'s instances with the bound pipeline: as the mesh (`mesh`), or as the 36
     /// vertices of each impostor's proxy cube.
-    fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, mesh: bool) {
+    fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, mesh: bool, vertices: u32) {
         if mesh {
             pass.set_bind_group(1, &self.model.bind_group, &[]);
             pass.set_vertex_buffer(0, self.model.vertices.slice(..));
@@ -115,7 +115,7 @@ impl SpeciesGpu {
             pass.draw_indexed(0..self.model.index_count, 0, 0..list.count);
         } else {
             pass.set_vertex_buffer(0, list.buffer.slice(..));
-            pass.draw(0..36, 0..list.count);
+            pass.draw(0..vertices, 0..list.count);
         }
     }
 }
@@ -312,7 +312,7 @@ impl ForestPass {
             if self.mode == TreeMode::Geometry {
                 if s.near.count > 0 {
                     pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
-                    s.draw_list(&mut pass, &s.near, true);
+                    s.draw_list(&mut pass, &s.near, true, 0);
                     count(TreeMode::Geometry, s.near.count);
                 }
                 continue;
@@ -322,7 +322,8 @@ impl ForestPass {
             for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(far) {
                 if list.count > 0 {
                     pass.set_pipeline(&self.pipelines[&key]);
-                    s.draw_list(&mut pass, list, false);
+                    let vertices = if pipelines::card_proxy(key.0, key.1, false) { 6 } else { 36 };
+                    s.draw_list(&mut pass, list, false, vertices);
                     count(key.0, list.count);
                 }
             }
@@ -347,7 +348,7 @@ impl ForestPass {
                     continue;
                 };
                 pass.set_pipeline(pipeline);
-                s.draw_list(pass, list, self.mode == TreeMode::Geometry);
+                s.draw_list(pass, list, self.mode == TreeMode::Geometry, 36);
             }
         }
     }

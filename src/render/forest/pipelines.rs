@@ -95,10 +95,11 @@ impl ForestPass {
         ];
         let options = wgpu::PipelineCompilationOptions { constants: if geometry { &[] } else { &mode_constant }, ..Default::default() };
         let vertex_buffers = if geometry { vec![Some(vertex_layout()), Some(instance_layout())] } else { vec![Some(instance_layout())] };
+        let card = card_proxy(mode, role, shadow);
         let (vs, fs) = match (geometry, shadow) {
             (true, false) => ("vs_scene", "fs_scene"),
             (true, true) => ("vs_scene", "fs_shadow_mesh"),
-            (false, false) => ("vs_main", "fs_main"),
+            (false, false) => (if card { "vs_card" } else { "vs_main" }, "fs_main"),
             (false, true) => ("vs_main", "fs_shadow"),
         };
         let targets: &[Option<wgpu::ColorTargetState>] = if shadow { &[] } else { &[Some(self.format.into())] };
@@ -111,8 +112,9 @@ impl ForestPass {
             label: Some(mode.name()),
             layout: Some(&layout),
             vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: options.clone(), buffers: &vertex_buffers },
-            // Impostors draw the far faces of their proxy cube, so the eye may be inside it.
-            primitive: wgpu::PrimitiveState { cull_mode: if geometry { None } else { Some(wgpu::Face::Front) }, ..Default::default() },
+            // Impostors draw the far faces of their proxy cube, so the eye may be inside it; cards
+            // (distant billboards) face the eye, so neither side is culled.
+            primitive: wgpu::PrimitiveState { cull_mode: if geometry || card { None } else { Some(wgpu::Face::Front) }, ..Default::default() },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: depth_format,
                 depth_write_enabled: Some(true),
@@ -126,4 +128,10 @@ impl ForestPass {
             cache: None,
         })
     }
+}
+
+/// Whether the pipeline draws each tree as a camera-facing card (6 vertices) instead of its
+/// proxy cube (36): billboards beyond the far distance, seen from far outside their spheres.
+pub(super) fn card_proxy(mode: TreeMode, role: Role, shadow: bool) -> bool {
+    mode == TreeMode::Billboard && role == Role::Far && !shadow
 }
