@@ -52,28 +52,38 @@ fn cube_corner(k: u32) -> vec3<f32> {
     return vec3<f32>(c.x, c.y, sign);
 }
 
-@vertex
-fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
-    let radius = species.sphere.w * inst.height;
+// The instance's bounding sphere: camera-relative centre (xyz) and radius (w), metres.
+fn instance_sphere(inst: InstanceIn) -> vec4<f32> {
     let centre = inst.base + rotate_yaw(species.sphere.xyz * inst.height, inst.yaw);
-    let rel = centre + rotate_yaw(cube_corner(k) * radius, inst.yaw);
+    return vec4<f32>(centre, species.sphere.w * inst.height);
+}
+
+// The proxy vertex at camera-relative `rel` of the instance with bounding sphere `sphere`.
+fn proxy_vertex(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>) -> ProxyOut {
     var out: ProxyOut;
     out.position = frame.view_proj * vec4<f32>(rel, 1.0);
     out.rel_pos = rel;
-    out.centre = centre;
-    out.radius = radius;
+    out.centre = sphere.xyz;
+    out.radius = sphere.w;
     out.yaw = inst.yaw;
-    out.lod = mip_level(centre, radius);
+    out.lod = mip_level(sphere.xyz, sphere.w);
     out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
     return out;
+}
+
+@vertex
+fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
+    let sphere = instance_sphere(inst);
+    return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw));
 }
 
 // A camera-facing card through the tree's centre, just large enough to hold its sphere's
 // silhouette (half side r·d/√(d² − r²) at distance d): corner k of 6. For distant trees only.
 @vertex
 fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
-    let radius = species.sphere.w * inst.height;
-    let centre = inst.base + rotate_yaw(species.sphere.xyz * inst.height, inst.yaw);
+    let sphere = instance_sphere(inst);
+    let centre = sphere.xyz;
+    let radius = sphere.w;
     let d = length(centre);
     let v = centre / max(d, 1e-3);
     var up = vec3<f32>(0.0, 0.0, 1.0);
@@ -85,16 +95,7 @@ fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let half = radius * d / sqrt(max(d * d - radius * radius, 1e-6 * d * d));
     var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
     let c = corners[k % 6u];
-    let rel = centre + (c.x * right + c.y * top) * half;
-    var out: ProxyOut;
-    out.position = frame.view_proj * vec4<f32>(rel, 1.0);
-    out.rel_pos = rel;
-    out.centre = centre;
-    out.radius = radius;
-    out.yaw = inst.yaw;
-    out.lod = mip_level(centre, radius);
-    out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
-    return out;
+    return proxy_vertex(inst, sphere, centre + (c.x * right + c.y * top) * half);
 }
 
 // One baked view seen at a local point.

@@ -358,7 +358,8 @@ fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], cali
     }
     let frames = log_changes.len();
     let (lo, hi) = stats::bootstrap_median_interval(&log_changes, stats::block_length(frames), opts.resamples, opts.confidence, seed(name));
-    let m = stats::median(&mut log_changes.clone());
+    // The bootstrap above needed the frames in order; the median may sort them.
+    let m = stats::median(&mut log_changes);
     let t = opts.threshold.ln_1p();
     let (verdict, why) = if calibration.too_noisy {
         (Verdict::Inconclusive, calibration.why())

@@ -327,10 +327,9 @@ impl BenchReport {
     /// The median of each time row over the measured frames, ms and calibration units:
     /// (row, ms, cu), passes first, then "frame".
     pub fn medians(&self) -> Vec<(String, f64, f64)> {
-        let mut rows: Vec<String> = self.frames.iter().flat_map(|f| f.passes_ms.keys().cloned()).collect();
+        let mut rows: Vec<String> = self.frames.iter().flat_map(|f| f.normalised.keys().cloned()).collect();
         rows.sort_by_key(|r| crate::bench::compare::row_order(r));
         rows.dedup();
-        rows.push("frame".to_owned());
         rows.into_iter()
             .map(|row| {
                 let mut ms: Vec<f64> = self.frames.iter().filter_map(|f| raw_ms(f, &row)).collect();

@@ -94,11 +94,6 @@ impl GpuTimer {
         Some(timer)
     }
 
-    /// Whether this timer records pipeline statistics.
-    pub fn has_statistics(&self) -> bool {
-        self.statistics.is_some()
-    }
-
     /// Forgets the previous frame's passes.
     pub fn begin_frame(&mut self) {
         self.names.clear();
