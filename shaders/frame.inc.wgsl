@@ -28,6 +28,14 @@ struct Frame {
     // x: 1 when the maps hold this frame's shadows, y: near depth bias, z: 1 / map size,
     // w: far depth bias.
     shadow: vec4<f32>,
+    // The array layer each cascade samples: x near (< 0: the near cascade is not used this
+    // frame), y far.
+    shadow_layers: vec4<f32>,
+    // Where the near cascade is sampled, in its clip space: within (z, w) of (x, y) in the
+    // larger coordinate, fading to the far cascade between z and w.
+    shadow_near_region: vec4<f32>,
+    // The same for the far cascade, fading to no shadow.
+    shadow_far_region: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -35,32 +43,56 @@ struct Frame {
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 
 // The sun's visibility at camera-relative point `rel`: V of Fang et al. eq. 10, from the
-// near cascade where it reaches, else the far one, with 3×3 percentage-closer filtering; 1
-// outside both or without shadows.
+// near cascade around the frame's centre, else the far one, blended across the seam, each
+// with 4×4 texels of percentage-closer filtering; 1 outside both or without shadows.
 fn sun_visibility(rel: vec3<f32>) -> f32 {
     if (frame.shadow.x < 0.5) {
         return 1.0;
     }
-    var p = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
-    var layer = 0;
-    var bias = frame.shadow.y;
-    if (any(abs(p.xy) > vec2<f32>(0.95))) {
-        p = frame.shadow_far_view_proj * vec4<f32>(rel, 1.0);
-        layer = 1;
-        bias = frame.shadow.w;
+    let near_layer = i32(frame.shadow_layers.x);
+    var near_share = 0.0;
+    var near = 1.0;
+    if (near_layer >= 0) {
+        let p = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
+        near_share = region_share(p.xy, frame.shadow_near_region);
+        if (near_share > 0.0) {
+            near = filtered_shadow(p.xyz, near_layer, frame.shadow.y);
+        }
     }
+    var far = 1.0;
+    if (near_share < 1.0) {
+        let p = frame.shadow_far_view_proj * vec4<f32>(rel, 1.0);
+        let far_share = region_share(p.xy, frame.shadow_far_region);
+        if (far_share > 0.0) {
+            far = mix(1.0, filtered_shadow(p.xyz, i32(frame.shadow_layers.y), frame.shadow.w), far_share);
+        }
+    }
+    return mix(far, near, near_share);
+}
+
+// How much a cascade serves clip-space point p of its map: 1 inside its region r (centre xy,
+// half sides z < w), 0 outside, smooth between.
+fn region_share(p: vec2<f32>, r: vec4<f32>) -> f32 {
+    let edge = max(abs(p.x - r.x), abs(p.y - r.y));
+    return 1.0 - smoothstep(r.z, r.w, edge);
+}
+
+// Percentage-closer filtering of map `layer` at clip-space point p (1 outside the map).
+fn filtered_shadow(p: vec3<f32>, layer: i32, bias: f32) -> f32 {
     let uv = vec2<f32>(p.x * 0.5 + 0.5, 0.5 - p.y * 0.5);
     if (any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0)) || p.z > 1.0) {
         return 1.0;
     }
-    var lit = 0.0;
-    for (var dy = -1; dy <= 1; dy++) {
-        for (var dx = -1; dx <= 1; dx++) {
-            let offset = vec2<f32>(f32(dx), f32(dy)) * frame.shadow.z;
-            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + offset, layer, p.z - bias);
-        }
-    }
-    return lit / 9.0;
+    // Four bilinear comparison taps a texel off the centre on the diagonals: each filters 2×2
+    // texels for about the cost of one fetch, together a 4×4 footprint (measured against the
+    // geometry render, softer than a tent and no costlier).
+    let h = frame.shadow.z;
+    let depth = p.z - bias;
+    var lit = textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-h, -h), layer, depth);
+    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(h, -h), layer, depth);
+    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-h, h), layer, depth);
+    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(h, h), layer, depth);
+    return lit * 0.25;
 }
 
 // Display-linear tone mapping; the sRGB target encodes it. Same as lighting::tonemap.

@@ -30,6 +30,12 @@ struct ProxyOut {
     @location(4) @interpolate(flat) lod: f32,
     // x: camera-relative height of the tree's top; y, z: the instance's stand.
     @location(5) @interpolate(flat) tree: vec3<f32>,
+    // The baked views around the directions from the tree to the eye and to the sun, and
+    // their weights: the same for every pixel of a tree, so found once per vertex.
+    @location(6) @interpolate(flat) eye_views: vec3<u32>,
+    @location(7) @interpolate(flat) eye_weights: vec3<f32>,
+    @location(8) @interpolate(flat) sun_views: vec3<u32>,
+    @location(9) @interpolate(flat) sun_weights: vec3<f32>,
 };
 
 // Corner `k` (0..36) of the cube [-1, 1]^3, triangles counter-clockwise seen from outside.
@@ -68,6 +74,12 @@ fn proxy_vertex(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>) -> ProxyOut
     out.yaw = inst.yaw;
     out.lod = mip_level(sphere.xyz, sphere.w);
     out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
+    let eye = view_weights(species.counts.x, unrotate_yaw(-sphere.xyz, inst.yaw) / sphere.w);
+    out.eye_views = eye.views;
+    out.eye_weights = eye.weights;
+    let sun = sun_view_weights(inst.yaw);
+    out.sun_views = sun.views;
+    out.sun_weights = sun.weights;
     return out;
 }
 
@@ -77,25 +89,37 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw));
 }
 
+// Corner k of 6 of a square card through the sphere's centre facing along `forward` (unit),
+// `half` metres from the centre to each side.
+fn card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, forward: vec3<f32>, half: f32) -> ProxyOut {
+    var up = vec3<f32>(0.0, 0.0, 1.0);
+    if (abs(forward.z) > 0.99) {
+        up = vec3<f32>(0.0, 1.0, 0.0);
+    }
+    let right = normalize(cross(forward, up));
+    let top = cross(right, forward);
+    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
+    let c = corners[k % 6u];
+    return proxy_vertex(inst, sphere, sphere.xyz + (c.x * right + c.y * top) * half);
+}
+
 // A camera-facing card through the tree's centre, just large enough to hold its sphere's
-// silhouette (half side r·d/√(d² − r²) at distance d): corner k of 6. For distant trees only.
+// silhouette (half side r·d/√(d² − r²) at distance d). For distant trees only.
 @vertex
 fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let sphere = instance_sphere(inst);
-    let centre = sphere.xyz;
-    let radius = sphere.w;
-    let d = length(centre);
-    let v = centre / max(d, 1e-3);
-    var up = vec3<f32>(0.0, 0.0, 1.0);
-    if (abs(v.z) > 0.99) {
-        up = vec3<f32>(0.0, 1.0, 0.0);
-    }
-    let right = normalize(cross(v, up));
-    let top = cross(right, v);
-    let half = radius * d / sqrt(max(d * d - radius * radius, 1e-6 * d * d));
-    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
-    let c = corners[k % 6u];
-    return proxy_vertex(inst, sphere, centre + (c.x * right + c.y * top) * half);
+    let d = length(sphere.xyz);
+    let r = sphere.w;
+    let half = r * d / sqrt(max(d * d - r * r, 1e-6 * d * d));
+    return card_vertex(k, inst, sphere, sphere.xyz / max(d, 1e-3), half);
+}
+
+// A sun-facing card holding the sphere's silhouette as the sun sees it (orthographic: half
+// side r), for billboards in the shadow map.
+@vertex
+fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
+    let sphere = instance_sphere(inst);
+    return card_vertex(k, inst, sphere, -frame.sun_dir.xyz, sphere.w);
 }
 
 // One baked view seen at a local point.
@@ -166,15 +190,26 @@ fn blend_at(w: ViewWeights, t: f32) -> Hit {
     return h;
 }
 
-// Billboard (the related work's baseline): the nearest view on the plane through the centre
-// facing that view; no depth.
-fn reconstruct_billboard(w: ViewWeights) -> Hit {
+// Which of the three views (0..3) has the largest weight: the one nearest the direction.
+fn nearest_view(w: ViewWeights) -> u32 {
     var best = 0u;
     for (var i = 1u; i < 3u; i++) {
         if (w.weights[i] > w.weights[best]) {
             best = i;
         }
     }
+    return best;
+}
+
+// Coverage above which a texel counts as tree at mip level `lod` (see g_alpha_cut).
+fn alpha_cut(lod: f32) -> f32 {
+    return mix(0.5, 0.15, clamp(lod / 4.0, 0.0, 1.0));
+}
+
+// Billboard (the related work's baseline): the nearest view on the plane through the centre
+// facing that view; no depth.
+fn reconstruct_billboard(w: ViewWeights) -> Hit {
+    let best = nearest_view(w);
     let back = lf_views[w.views[best]].back.xyz;
     let denom = dot(g_ray, back);
     var h: Hit;
@@ -392,9 +427,9 @@ fn crossfade_discards(in: ProxyOut) -> bool {
     return noise >= fade;
 }
 
-// Reconstructs the tree along the ray g_eye + t·g_ray (local frame), with the views around
-// `towards_viewer` (the direction from the tree to whoever looks: the eye, or the sun).
-fn trace(towards_viewer: vec3<f32>) -> Hit {
+// Reconstructs the tree along the ray g_eye + t·g_ray (local frame), with the views `w`
+// around `towards_viewer` (the direction from the tree to the eye).
+fn trace(w: ViewWeights, towards_viewer: vec3<f32>) -> Hit {
     var miss: Hit;
     miss.found = false;
 
@@ -411,7 +446,6 @@ fn trace(towards_viewer: vec3<f32>) -> Hit {
     if (t_out <= t_in) {
         return miss;
     }
-    let w = view_weights(species.counts.x, towards_viewer);
     // E: the ray meets the plane through the centre facing the eye (clamped into the sphere).
     let towards_eye = clamp_to_hemisphere(towards_viewer);
     let facing = dot(g_ray, towards_eye);
@@ -432,51 +466,80 @@ fn trace(towards_viewer: vec3<f32>) -> Hit {
     return h;
 }
 
+// Sets the ray of pixel `in` in the tree's local frame (bounding sphere = unit sphere).
+fn begin_ray(in: ProxyOut) {
+    g_eye = unrotate_yaw(-in.centre, in.yaw) / in.radius;
+    g_ray = normalize(unrotate_yaw(in.rel_pos, in.yaw));
+    g_lod = in.lod;
+    g_alpha_cut = alpha_cut(in.lod);
+}
+
+// The lit colour of the tree point the ray met (`h`), and its clip-space position.
+struct Shaded {
+    colour: vec4<f32>,
+    clip: vec4<f32>,
+};
+
+fn shade(in: ProxyOut, h: Hit) -> Shaded {
+    let albedo = h.colour.rgb / max(h.colour.a, 1e-4);
+    let occlusion = clamp(h.occlusion / max(h.colour.a, 1e-4), 0.0, 1.0);
+    let local = g_eye + h.t * g_ray;
+    let rel = in.centre + rotate_yaw(local * in.radius, in.yaw);
+    // The sun's path through the crown to P_v, in tree heights (local units × radius).
+    let path = light_path(local, ViewWeights(in.sun_views, in.sun_weights), in.lod) * species.sphere.w;
+    let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
+    // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
+    let entry = rel + frame.sun_dir.xyz * (path * in.radius / species.sphere.w + 0.05 * in.radius);
+    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, in.tree.x - rel.z, in.tree.y, sun_visibility(entry));
+    var out: Shaded;
+    out.colour = vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
+    out.clip = frame.view_proj * vec4<f32>(rel, 1.0);
+    return out;
+}
+
 @fragment
 fn fs_main(in: ProxyOut) -> ImpostorOut {
     if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
         discard;
     }
-    // Eye and ray in the tree's local frame (bounding sphere = unit sphere).
-    g_eye = unrotate_yaw(-in.centre, in.yaw) / in.radius;
-    g_ray = normalize(unrotate_yaw(in.rel_pos, in.yaw));
-    g_lod = in.lod;
-    g_alpha_cut = mix(0.5, 0.15, clamp(in.lod / 4.0, 0.0, 1.0));
-    let h = trace(g_eye);
+    begin_ray(in);
+    let h = trace(ViewWeights(in.eye_views, in.eye_weights), g_eye);
     if (!h.found) {
         discard;
     }
-    let albedo = h.colour.rgb / max(h.colour.a, 1e-4);
-    let occlusion = clamp(h.occlusion / max(h.colour.a, 1e-4), 0.0, 1.0);
-    let local = g_eye + h.t * g_ray;
-    let rel = in.centre + rotate_yaw(local * in.radius, in.yaw);
-    let clip = frame.view_proj * vec4<f32>(rel, 1.0);
-    // The sun's path through the crown to P_v, in tree heights (local units × radius).
-    let path = light_path(local, unrotate_yaw(frame.sun_dir.xyz, in.yaw), in.lod) * species.sphere.w;
-    let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
-    // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
-    let entry = rel + frame.sun_dir.xyz * (path * in.radius / species.sphere.w + 0.05 * in.radius);
-    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, in.tree.x - rel.z, in.tree.y, sun_visibility(entry));
+    let shaded = shade(in, h);
     var out: ImpostorOut;
-    out.colour = vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
-    out.depth = clamp(clip.z / clip.w, 0.0, 1.0);
+    out.colour = shaded.colour;
+    out.depth = clamp(shaded.clip.z / shaded.clip.w, 0.0, 1.0);
     return out;
 }
 
-// The sun's shadow map: the same reconstruction seen from the sun (orthographic: every ray
-// runs along -l), depth only, so trees shadow the terrain and each other as they look.
+// A distant billboard on its camera-facing card. It writes no depth of its own: the card's
+// stands (it passes through the centre, as the billboard's plane does), and so the depth test
+// runs before the shader and trees hidden behind nearer ones or the ground cost nothing.
 @fragment
-fn fs_shadow(in: ProxyOut) -> @builtin(frag_depth) f32 {
-    let l = normalize(unrotate_yaw(frame.sun_dir.xyz, in.yaw));
-    g_ray = -l;
-    g_eye = unrotate_yaw(in.rel_pos - in.centre, in.yaw) / in.radius + l * 4.0;
-    g_lod = in.lod;
-    g_alpha_cut = mix(0.5, 0.15, clamp(in.lod / 4.0, 0.0, 1.0));
-    let h = trace(l);
+fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
+    if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
+        discard;
+    }
+    begin_ray(in);
+    let h = reconstruct_billboard(ViewWeights(in.eye_views, in.eye_weights));
     if (!h.found) {
         discard;
     }
-    let rel = in.centre + rotate_yaw((g_eye + h.t * g_ray) * in.radius, in.yaw);
-    let clip = frame.view_proj * vec4<f32>(rel, 1.0);
-    return clamp(clip.z / clip.w, 0.0, 1.0);
+    return shade(in, h).colour;
+}
+
+// A billboard's shadow: where the view nearest the sun covers the sun-facing card. Billboards
+// have no depth, so the card's own (the plane through the centre) stands, and with no
+// frag_depth written the depth test runs before the shader.
+@fragment
+fn fs_shadow_card(in: ProxyOut) {
+    let w = ViewWeights(in.sun_views, in.sun_weights);
+    let local = unrotate_yaw(in.rel_pos - in.centre, in.yaw) / in.radius;
+    let view = w.views[nearest_view(w)];
+    let coverage = textureSampleLevel(lf_colour, lf_sampler, view_uv(view, local), i32(view), in.lod).a;
+    if (coverage < alpha_cut(in.lod)) {
+        discard;
+    }
 }

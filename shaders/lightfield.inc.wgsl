@@ -65,13 +65,17 @@ fn view_uv(view: u32, p: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(dot(p, f.right.xyz) * 0.5 + 0.5, 0.5 - dot(p, f.up.xyz) * 0.5);
 }
 
+// The three views around the sun's direction in the local frame of a tree of yaw `yaw`.
+fn sun_view_weights(yaw: vec2<f32>) -> ViewWeights {
+    return view_weights(species.counts.x, unrotate_yaw(frame.sun_dir.xyz, yaw));
+}
+
 // Length of the sun's path through the crown to local point p (bounding radius 1), from the
-// three views nearest the sun direction l: each view looking along -l stores where the sun
+// three views `w` nearest the sun direction l (sun_view_weights): each view looking along -l stores where the sun
 // ray first meets the tree; the path is how far p lies behind that (Fang et al. sec. 4: one
 // iterative step in the light's views gives P_l; this is |P_l - P_v|). Views that see
 // nothing there give no path.
-fn light_path(p: vec3<f32>, l: vec3<f32>, lod: f32) -> f32 {
-    let w = view_weights(species.counts.x, l);
+fn light_path(p: vec3<f32>, w: ViewWeights, lod: f32) -> f32 {
     var path = 0.0;
     var total = 0.0;
     for (var i = 0u; i < 3u; i++) {

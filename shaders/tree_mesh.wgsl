@@ -129,7 +129,7 @@ fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
         discard;
     }
     // Lit as the impostors are: the sun's path through the crown from the light field's views.
-    let path = light_path(in.local, unrotate_yaw(frame.sun_dir.xyz, in.yaw), in.tree.w) * species.sphere.w;
+    let path = light_path(in.local, sun_view_weights(in.yaw), in.tree.w) * species.sphere.w;
     let v_dot_l = dot(-normalize(in.rel_pos), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = in.rel_pos + frame.sun_dir.xyz * ((path + 0.05 * species.sphere.w) * in.height);

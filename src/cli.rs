@@ -259,6 +259,30 @@ pub enum ReportKind {
         #[arg(long)]
         adapter: Option<String>,
     },
+    /// Whole frames of the flythrough drawn with impostors and with the trees' meshes under the
+    /// same lighting, and their PSNR: frames.json, frames.md and the frames' PNGs.
+    AgainstGeometry {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// Output folder [default: out/<scenario name>/against-geometry/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Frames measured, spread evenly over the flythrough (first and last included).
+        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        frames: u32,
+        /// Image size WxH.
+        #[arg(long, value_parser = parse_size, default_value = "640x360")]
+        size: (u32, u32),
+        /// The mode measured against geometry [default: the scenario's, hybrid].
+        #[arg(long, value_parser = TreeMode::parse)]
+        trees: Option<TreeMode>,
+        /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// GPU adapter, as for `fly`.
+        #[arg(long)]
+        adapter: Option<String>,
+    },
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {

@@ -86,6 +86,21 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             println!("{}", report.markdown());
             println!("wrote report.json, report.md and error_vs_time.svg to {}", out_dir.display());
         }
+        Command::Report { kind: ReportKind::AgainstGeometry { scenario, out, frames, size, trees, cache, adapter } } => {
+            let (scene, ctx, lightfields) = open_flight(&scenario, adapter.as_deref(), cache)?;
+            if !scene.draws_trees() {
+                return Err(anyhow::Error::new(InputError(format!("{}: the scenario draws no trees to measure", scenario.display()))));
+            }
+            let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name).join("against-geometry"));
+            let trees = trees.unwrap_or(scene.render.trees);
+            let report = sylva::report::frames::against_geometry(&ctx, &scene, &lightfields, size, frames, trees, Some(&out_dir.join("images")))
+                .with_context(|| out_dir.display().to_string())?;
+            let write = |name: &str, text: String| std::fs::write(out_dir.join(name), text).with_context(|| out_dir.join(name).display().to_string());
+            write("frames.json", serde_json::to_string_pretty(&report)?)?;
+            write("frames.md", report.markdown())?;
+            println!("{}", report.markdown());
+            println!("wrote frames.json, frames.md and the frames' PNGs to {}", out_dir.display());
+        }
         Command::Scatter { scenario, csv, region } => {
             let (_, scene) = load_scene(&scenario)?;
             let hm = &scene.terrain.heightmap;

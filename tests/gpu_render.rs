@@ -328,6 +328,8 @@ fn pass_times_read_later_arrive_once_without_waiting_for_them() {
     let target = HeadlessTarget::new(&ctx.device, SIZE);
     let mut timer = sylva::budget::GpuTimer::new(&ctx.device, &ctx.queue).expect("lavapipe has timestamp queries");
     for k in 0..3 {
+        // Every frame draws its shadow maps anew, so that every pass is timed in each.
+        renderer.invalidate_shadows();
         timer.begin_frame();
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         renderer.render(&ctx.queue, &mut encoder, &scene, &scene.frame_input(k), &target.targets(), Some(&mut timer));
@@ -341,4 +343,92 @@ fn pass_times_read_later_arrive_once_without_waiting_for_them() {
     assert_eq!(names, ["shadow", "shadow_far", "sky", "terrain", "forest"]);
     assert!(times.iter().all(|(_, ms)| *ms > 0.0), "{times:?}");
     assert!(timer.poll(&ctx.device).is_none(), "each frame's times are handed over once");
+}
+
+/// One frame of a flight: its colour, depth, and the shadow passes it drew.
+struct Flown {
+    image: image::RgbaImage,
+    depth: Vec<f32>,
+    shadows: Vec<&'static str>,
+}
+
+/// Renders `frames` of `scene` in order at `size`, the forest streamed in full each frame;
+/// with `fresh`, every frame draws its shadow maps anew instead of keeping them.
+fn fly_frames(scene: &Scene, frames: std::ops::Range<u64>, size: (u32, u32), fresh: bool) -> Vec<Flown> {
+    let ctx = gpu();
+    let lightfields = if scene.draws_trees() { lightfields(scene) } else { Vec::new() };
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, &lightfields, COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, size);
+    frames
+        .map(|k| {
+            let input = scene.frame_input(k);
+            renderer.stream_forest_now(scene, &input);
+            if fresh {
+                renderer.invalidate_shadows();
+            }
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            let stats = renderer.render(&ctx.queue, &mut encoder, scene, &input, &target.targets(), None);
+            target.copy_to_readback(&mut encoder);
+            target.copy_depth_to_readback(&mut encoder);
+            ctx.queue.submit([encoder.finish()]);
+            let shadows = stats.passes.iter().map(|(n, _)| *n).filter(|n| n.starts_with("shadow")).collect();
+            Flown { image: target.read_image(&ctx.device), depth: target.read_depth(&ctx.device), shadows }
+        })
+        .collect()
+}
+
+/// Share of the `mask`ed pixels whose colour differs by more than 8 levels in a channel.
+fn changed_share(a: &image::RgbaImage, b: &image::RgbaImage, mask: &[bool]) -> f64 {
+    let pairs = a.pixels().zip(b.pixels()).zip(mask).filter(|(_, m)| **m);
+    let (changed, total) = pairs.fold((0, 0), |(c, t), ((p, q), _)| (c + usize::from((0..3).any(|i| p[i].abs_diff(q[i]) > 8)), t + 1));
+    changed as f64 / f64::from(total.max(1))
+}
+
+/// Mean absolute channel difference over the `mask`ed pixels, 8-bit levels.
+fn mean_difference(a: &image::RgbaImage, b: &image::RgbaImage, mask: &[bool]) -> f64 {
+    let pairs = a.pixels().zip(b.pixels()).zip(mask).filter(|(_, m)| **m);
+    let (sum, n) = pairs.fold((0u64, 0u64), |(s, n), ((p, q), _)| (s + (0..3).map(|i| u64::from(p[i].abs_diff(q[i]))).sum::<u64>(), n + 3));
+    sum as f64 / n.max(1) as f64
+}
+
+#[test]
+fn cached_shadows_on_the_ground_follow_the_flight_as_maps_drawn_every_frame_do() {
+    // The demo where the near cascade is in view and both cascades refresh in bands as the
+    // camera crosses their steps and the sun turns.
+    let scene = demo_scene();
+    let size = (192, 108);
+    let frames = 150..174;
+    let cached = fly_frames(&scene, frames.clone(), size, false);
+    let fresh = fly_frames(&scene, frames.clone(), size, true);
+    // The ground: where the frame's depth is the bare terrain's (trees in front are nearer).
+    let mut bare = scene.clone();
+    (bare.species, bare.trees, bare.forest) = (Vec::new(), Vec::new(), Vec::new());
+    let ground = fly_frames(&bare, frames.clone(), size, true);
+    assert!(cached.iter().skip(1).any(|f| !f.shadows.is_empty()), "the maps refresh during the flight");
+    assert!(fresh.iter().all(|f| f.shadows.len() == 2), "the reference draws both maps every frame");
+    let masks: Vec<Vec<bool>> = cached.iter().zip(&ground).map(|(f, g)| f.depth.iter().zip(&g.depth).map(|(a, b)| a == b).collect()).collect();
+    assert!(masks.iter().all(|m| m.iter().filter(|&&g| g).count() > m.len() / 4), "ground in view");
+    for (k, ((a, b), mask)) in cached.iter().zip(&fresh).zip(&masks).enumerate() {
+        // What the motion explains: the maps drawn for this very frame. A kept map was drawn
+        // for a sun a little behind (under half a texel of shadow) and on the texel grid of its
+        // own anchor, while fresh maps move their grid by a fraction of a texel whenever the
+        // sun turns, so shadow edges differ: measured, 0.3 to 1.0 levels on average over the
+        // ground, with no trend. A cache that stopped refreshing drifts away (1.1 levels after
+        // 24 frames here, 1.5 after 30 and 2.3 after 60 at 160×90).
+        let levels = mean_difference(&a.image, &b.image, mask);
+        if levels > 1.0 {
+            a.image.save(out_dir().join("cached-shadow-actual.png")).unwrap();
+            b.image.save(out_dir().join("cached-shadow-fresh.png")).unwrap();
+            diff(&a.image, &b.image).1.save(out_dir().join("cached-shadow-diff.png")).unwrap();
+            panic!("frame {}: the ground is {levels:.2} levels from the frame with fresh shadow maps", frames.start + k as u64);
+        }
+    }
+    // No pops: the ground's frame-to-frame change with kept maps is its change with fresh
+    // ones, give or take the pixels above.
+    for k in 1..cached.len() {
+        let both: Vec<bool> = masks[k - 1].iter().zip(&masks[k]).map(|(a, b)| *a && *b).collect();
+        let kept = changed_share(&cached[k - 1].image, &cached[k].image, &both);
+        let drawn = changed_share(&fresh[k - 1].image, &fresh[k].image, &both);
+        assert!(kept <= drawn + 0.005, "frame {}: {:.2}% of the ground changed with kept maps, {:.2}% with fresh ones", frames.start + k as u64, 100.0 * kept, 100.0 * drawn);
+    }
 }

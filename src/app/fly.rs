@@ -156,6 +156,14 @@ impl<'a> Flight<'a> {
         MeasuredFrame { record, stats, counts }
     }
 
+    /// Renders frame `k` with every forest tile it needs streamed in first (not a few a
+    /// frame), as a single frame out of sequence should look; returns its colour.
+    pub fn settled_frame(&mut self, k: u64) -> image::RgbaImage {
+        self.renderer.stream_forest_now(self.scene, &self.scene.frame_input(k));
+        self.frame(k);
+        self.image()
+    }
+
     /// The colour of the last frame rendered.
     pub fn image(&self) -> image::RgbaImage {
         self.target.read_image(&self.ctx.device)

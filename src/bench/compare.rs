@@ -87,15 +87,19 @@ pub struct TimeRow {
     pub name: String,
     /// Frames paired for it.
     pub frames: usize,
-    /// Median over those frames, calibration units.
+    /// Whether the pass runs in only some frames (a cache refreshed now and then): then the
+    /// figures below are means per frame, a frame without the pass counting 0, and the change
+    /// is that of the total over the paired frames.
+    pub amortised: bool,
+    /// Median over those frames (mean when amortised), calibration units.
     pub base_cu: f64,
-    /// Median over those frames, calibration units.
+    /// Median over those frames (mean when amortised), calibration units.
     pub new_cu: f64,
-    /// Median over those frames, ms (for reading; not judged).
+    /// Median over those frames (mean when amortised), ms (for reading; not judged).
     pub base_ms: f64,
-    /// Median over those frames, ms.
+    /// Median over those frames (mean when amortised), ms.
     pub new_ms: f64,
-    /// Median of the paired changes new/base − 1.
+    /// Median of the paired changes new/base − 1 (when amortised, of the totals).
     pub change: f64,
     /// Its bootstrap interval.
     pub interval: [f64; 2],
@@ -337,8 +341,12 @@ pub fn compare(new: &BenchReport, base: &BenchReport, opts: &CompareOptions) -> 
     })
 }
 
-/// One time row over the frames in which both runs have it.
+/// One time row over the paired frames: the median change where both runs have the row in
+/// every frame, else the change of its total.
 fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], calibration: &CalibrationCheck, opts: &CompareOptions) -> TimeRow {
+    if pairs.iter().any(|(b, n)| !b.normalised.contains_key(name) || !n.normalised.contains_key(name)) {
+        return amortised_row(name, pairs, calibration, opts);
+    }
     let mut base_cu = Vec::new();
     let mut new_cu = Vec::new();
     let mut base_ms = Vec::new();
@@ -360,8 +368,50 @@ fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], cali
     let (lo, hi) = stats::bootstrap_median_interval(&log_changes, stats::block_length(frames), opts.resamples, opts.confidence, seed(name));
     // The bootstrap above needed the frames in order; the median may sort them.
     let m = stats::median(&mut log_changes);
+    let (verdict, why) = judge(m, lo, hi, frames, calibration, opts);
+    TimeRow {
+        name: name.to_owned(),
+        frames,
+        amortised: false,
+        base_cu: stats::median(&mut base_cu),
+        new_cu: stats::median(&mut new_cu),
+        base_ms: stats::median(&mut base_ms),
+        new_ms: stats::median(&mut new_ms),
+        change: m.exp_m1(),
+        interval: [lo.exp_m1(), hi.exp_m1()],
+        verdict,
+        why,
+    }
+}
+
+/// A row for a pass that only some frames run: its total over every paired frame.
+fn amortised_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], calibration: &CalibrationCheck, opts: &CompareOptions) -> TimeRow {
+    let cu = |f: &super::BenchFrame| f.normalised.get(name).copied().unwrap_or(0.0);
+    let ms = |f: &super::BenchFrame| raw_ms(f, name).unwrap_or(0.0);
+    let paired: Vec<(f64, f64)> = pairs.iter().map(|(b, n)| (cu(b), cu(n))).collect();
+    let frames = paired.len();
+    let (m, lo, hi) = stats::bootstrap_ratio_of_sums(&paired, stats::block_length(frames), opts.resamples, opts.confidence, seed(name));
+    let mean = |v: &mut dyn Iterator<Item = f64>| v.sum::<f64>() / frames.max(1) as f64;
+    let (verdict, why) = judge(m, lo, hi, frames, calibration, opts);
+    TimeRow {
+        name: name.to_owned(),
+        frames,
+        amortised: true,
+        base_cu: mean(&mut paired.iter().map(|p| p.0)),
+        new_cu: mean(&mut paired.iter().map(|p| p.1)),
+        base_ms: mean(&mut pairs.iter().map(|(b, _)| ms(b))),
+        new_ms: mean(&mut pairs.iter().map(|(_, n)| ms(n))),
+        change: m.exp_m1(),
+        interval: [lo.exp_m1(), hi.exp_m1()],
+        verdict,
+        why,
+    }
+}
+
+/// The verdict on a log change `m` with interval `lo..hi` over `frames` paired frames.
+fn judge(m: f64, lo: f64, hi: f64, frames: usize, calibration: &CalibrationCheck, opts: &CompareOptions) -> (Verdict, String) {
     let t = opts.threshold.ln_1p();
-    let (verdict, why) = if calibration.too_noisy {
+    if calibration.too_noisy {
         (Verdict::Inconclusive, calibration.why())
     } else if frames < MIN_PAIRED_FRAMES {
         (Verdict::Inconclusive, format!("only {frames} paired frames (at least {MIN_PAIRED_FRAMES} are needed)"))
@@ -371,17 +421,5 @@ fn time_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)], cali
         if hi < 0.0 { (Verdict::Faster, String::new()) } else { (Verdict::Inconclusive, "beyond the threshold, but the interval reaches zero".into()) }
     } else {
         (Verdict::Same, String::new())
-    };
-    TimeRow {
-        name: name.to_owned(),
-        frames,
-        base_cu: stats::median(&mut base_cu),
-        new_cu: stats::median(&mut new_cu),
-        base_ms: stats::median(&mut base_ms),
-        new_ms: stats::median(&mut new_ms),
-        change: m.exp_m1(),
-        interval: [lo.exp_m1(), hi.exp_m1()],
-        verdict,
-        why,
     }
 }

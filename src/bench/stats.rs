@@ -80,9 +80,61 @@ pub fn bootstrap_median_interval(values: &[f64], block: usize, resamples: usize,
     (at(tail), at(1.0 - tail))
 }
 
+/// ln(Σy / Σx) over paired values, and its `confidence` percentile interval by a circular
+/// block bootstrap of the pairs (as [`bootstrap_median_interval`]): the change of a total,
+/// for a cost that only some frames pay. `(0, 0, 0)` when either total is 0.
+pub fn bootstrap_ratio_of_sums(pairs: &[(f64, f64)], block: usize, resamples: usize, confidence: f64, seed: u64) -> (f64, f64, f64) {
+    let ratio = |sample: &mut dyn Iterator<Item = (f64, f64)>| {
+        let (x, y) = sample.fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+        if x > 0.0 && y > 0.0 { Some((y / x).ln()) } else { None }
+    };
+    let n = pairs.len();
+    let Some(change) = ratio(&mut pairs.iter().copied()) else {
+        return (0.0, 0.0, 0.0);
+    };
+    let block = block.clamp(1, n);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut changes = Vec::with_capacity(resamples.max(1));
+    for _ in 0..resamples.max(1) {
+        let mut taken = 0;
+        let mut sample = std::iter::from_fn(|| {
+            if taken >= n {
+                return None;
+            }
+            let start = rng.random_range(0..n);
+            let len = block.min(n - taken);
+            taken += len;
+            Some((0..len).map(move |i| pairs[(start + i) % n]))
+        })
+        .flatten();
+        changes.extend(ratio(&mut sample));
+    }
+    if changes.is_empty() {
+        return (change, change, change);
+    }
+    changes.sort_by(f64::total_cmp);
+    let tail = (1.0 - confidence.clamp(0.0, 1.0)) / 2.0;
+    let at = |q: f64| changes[((q * (changes.len() - 1) as f64).round() as usize).min(changes.len() - 1)];
+    (change, at(tail), at(1.0 - tail))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_change_of_a_total_paid_in_some_frames_has_its_known_answer() {
+        // Paid every fourth frame: 40 then 50 ms; the totals change by +25 %, and every
+        // resample of blocks of four sees the same ratio.
+        let pairs: Vec<(f64, f64)> = (0..64).map(|k| if k % 4 == 0 { (40.0, 50.0) } else { (0.0, 0.0) }).collect();
+        let (change, lo, hi) = bootstrap_ratio_of_sums(&pairs, 4, 200, 0.95, 7);
+        assert!((change - 1.25f64.ln()).abs() < 1e-12 && (lo - change).abs() < 1e-12 && (hi - change).abs() < 1e-12);
+        assert_eq!(bootstrap_ratio_of_sums(&[(0.0, 1.0)], 2, 10, 0.95, 1), (0.0, 0.0, 0.0));
+        // Noisy pairs: the interval holds the change.
+        let noisy: Vec<(f64, f64)> = (0..100).map(|k| (10.0 + (k % 7) as f64, 12.0 + (k % 5) as f64)).collect();
+        let (c, lo, hi) = bootstrap_ratio_of_sums(&noisy, 10, 500, 0.95, 3);
+        assert!(lo < c && c < hi, "{lo} {c} {hi}");
+    }
 
     #[test]
     fn medians_and_variation_have_known_answers() {

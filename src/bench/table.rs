@@ -97,10 +97,13 @@ impl Comparison {
     /// The table `sylva bench compare` prints.
     pub fn text(&self) -> String {
         let mut s = self.header_lines().join("\n");
-        s.push_str(&format!("\n{:<12} {:>10} {:>10} {:>9}  {:<18} {}\n", "pass", "base (cu)", "new (cu)", "change", "interval", "verdict"));
+        s.push_str(&format!("\n{:<18} {:>10} {:>10} {:>9}  {:<18} {}\n", "pass", "base (cu)", "new (cu)", "change", "interval", "verdict"));
         for r in &self.rows {
             let interval = format!("[{}, {}]", signed_percent(r.interval[0]), signed_percent(r.interval[1]));
-            s.push_str(&format!("{:<12} {:>10.3} {:>10.3} {:>9}  {:<18} {}\n", r.name, r.base_cu, r.new_cu, signed_percent(r.change), interval, self.verdict_text(r)));
+            s.push_str(&format!("{:<18} {:>10.3} {:>10.3} {:>9}  {:<18} {}\n", row_name(r), r.base_cu, r.new_cu, signed_percent(r.change), interval, self.verdict_text(r)));
+        }
+        if self.rows.iter().any(|r| r.amortised) {
+            s.push_str("(mean): a pass only some frames run, compared by its mean per frame (0 where it did not run)\n");
         }
         for line in self.counter_lines() {
             s.push_str(&format!("{line}\n"));
@@ -119,7 +122,7 @@ impl Comparison {
         for r in &self.rows {
             s.push_str(&format!(
                 "| {} | {:.3} | {:.3} | {:.2} | {:.2} | {} | {} … {} | {} |\n",
-                r.name,
+                row_name(r),
                 r.base_cu,
                 r.new_cu,
                 r.base_ms,
@@ -136,4 +139,9 @@ impl Comparison {
         }
         s
     }
+}
+
+/// A row's name, marked "(mean)" when it compares means per frame.
+fn row_name(r: &super::compare::TimeRow) -> String {
+    if r.amortised { format!("{} (mean)", r.name) } else { r.name.clone() }
 }

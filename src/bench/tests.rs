@@ -237,3 +237,35 @@ fn the_plot_marks_each_regressed_row_and_the_table_names_it() {
     gpu.adapter = "NVIDIA GeForce RTX 4090".into();
     assert_eq!(default_baseline_path(&gpu), std::path::Path::new("bench/baseline-nvidia-geforce-rtx-4090.json"));
 }
+
+/// `run` with a shadow pass of `cost` cu drawn only in every eighth frame (a cached map's
+/// refresh).
+fn with_refreshes(mut r: BenchReport, seed: u64, cost: f64) -> BenchReport {
+    for f in r.frames.iter_mut().filter(|f| f.index % 8 == 0) {
+        let shadow = cost * (1.0 + 0.2 * noise(seed, f.index, 3));
+        f.normalised.insert("shadow".to_owned(), shadow);
+        f.passes_ms.insert("shadow".to_owned(), f.calibration_ms * shadow);
+    }
+    r
+}
+
+#[test]
+fn a_pass_only_some_frames_run_is_judged_by_its_mean_per_frame() {
+    let opts = CompareOptions::default();
+    let base = with_refreshes(run(1, 0.2, 1.0, 1.0, 0.01), 1, 4.0);
+    let same = compare(&with_refreshes(run(2, 0.2, 1.0, 1.0, 0.01), 2, 4.0), &base, &opts).unwrap();
+    let shadow = row(&same, "shadow");
+    assert!(shadow.amortised && shadow.frames == 120, "{shadow:?}");
+    // 15 of 120 frames pay 4 cu: 0.5 cu a frame.
+    assert!((shadow.base_cu - 0.5).abs() < 0.05, "{shadow:?}");
+    assert_eq!(shadow.verdict, Verdict::Same, "{}", same.text());
+    assert!(same.text().contains("shadow (mean)"), "{}", same.text());
+    let slower = compare(&with_refreshes(run(2, 0.2, 1.0, 1.0, 0.01), 2, 6.0), &base, &opts).unwrap();
+    let shadow = row(&slower, "shadow");
+    assert_eq!(shadow.verdict, Verdict::Slower, "{}", slower.text());
+    // +50 % in cost, give or take the ±10 % noise of 15 refreshes a run.
+    assert!((shadow.change - 0.5).abs() < 0.15, "{shadow:?}");
+    // A pass the new run no longer draws at all is faster, not missing.
+    let gone = compare(&run(2, 0.2, 1.0, 1.0, 0.01), &base, &opts).unwrap();
+    assert!(gone.rows.iter().all(|r| r.name != "shadow") || row(&gone, "shadow").verdict != Verdict::Slower, "{}", gone.text());
+}

@@ -9,6 +9,7 @@ mod plan;
 mod reload;
 mod shaders;
 mod shadow;
+mod shadow_cache;
 mod sky;
 mod terrain;
 mod uniforms;
@@ -129,6 +130,13 @@ pub struct Renderer {
     /// Per cascade: the frame as the sun sees it.
     shadow_frame_buffers: [wgpu::Buffer; shadow::CASCADES],
     shadow_frame_bind_groups: [wgpu::BindGroup; shadow::CASCADES],
+    /// What each cascade's two layers hold.
+    shadow_cache: [shadow_cache::CascadeCache; shadow::CASCADES],
+    /// The world point this frame's maps are centred on (the ground under the camera).
+    shadow_centre: glam::DVec3,
+    /// Whether this frame samples each cascade (the near one only when the camera sees
+    /// ground inside it).
+    cascades_used: [bool; shadow::CASCADES],
     sky: sky::SkyPass,
     terrain: terrain::TerrainPass,
     forest: Option<forest::ForestPass>,
@@ -231,6 +239,9 @@ impl Renderer {
             shadow_map,
             shadow_frame_buffers,
             shadow_frame_bind_groups,
+            shadow_cache: Default::default(),
+            cascades_used: [false; shadow::CASCADES],
+            shadow_centre: glam::DVec3::ZERO,
             sky,
             terrain,
             forest,
@@ -260,6 +271,7 @@ impl Renderer {
     /// Switches how trees are drawn (building that mode's pipeline the first time).
     pub fn set_tree_mode(&mut self, device: &wgpu::Device, mode: TreeMode) {
         self.settings.trees = mode;
+        self.invalidate_shadows();
         if let Some(f) = &mut self.forest {
             f.set_mode(device, mode, self.settings.impostor.far_mode);
         }
@@ -269,6 +281,12 @@ impl Renderer {
     /// normals, and the species' light fields (not the host's targets).
     pub fn texture_bytes(&self) -> u64 {
         self.shadow_map.bytes + self.terrain.texture_bytes() + self.forest.as_ref().map_or(0, |f| f.texture_bytes())
+    }
+
+    /// Forgets the cached shadow maps: the next frame draws them anew (after anything that
+    /// changes what casts: the scene, its shaders, the tree mode or the settings).
+    pub fn invalidate_shadows(&mut self) {
+        self.shadow_cache.iter_mut().for_each(shadow_cache::CascadeCache::invalidate);
     }
 
     /// The passes this renderer records, and what it left out.
@@ -298,32 +316,40 @@ impl Renderer {
         // Shadows need trees to cast them and a sun to cast them with: otherwise no shadow pass.
         let shadows = scene.draws_trees() && crate::lighting::lighting(&input.sun).sun_irradiance.max_element() > 0.0;
         let size = targets.view_size();
-        self.write_frame_uniforms(queue, scene, input, size, shadows);
+        let jobs = if shadows { self.plan_shadows(scene, input, size) } else { [None, None] };
+        self.write_frame_uniforms(queue, input, size, shadows);
         let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, size);
         let trees_drawn = self.prepare_forest(queue, scene, input, size);
         let mut passes = Vec::new();
-        if shadows {
-            for (k, name) in ["shadow", "shadow_far"].into_iter().enumerate() {
-                let probe = timer.as_deref_mut().map(|t| t.pass(name));
-                let desc = wgpu::RenderPassDescriptor {
-                    label: Some(name),
-                    color_attachments: &[],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &self.shadow_map.layers[k],
-                        depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
-                        stencil_ops: None,
-                    }),
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                };
-                let mut pass = ProbedPass::begin(encoder, desc, probe);
-                self.terrain.draw_shadow(&mut pass, &self.shadow_frame_bind_groups[k]);
-                if let Some(forest) = &self.forest {
-                    forest.draw_shadow(&mut pass, &self.shadow_frame_bind_groups[k]);
-                }
-                passes.push((name, pass.finish()));
+        for (k, job) in jobs.iter().enumerate() {
+            let Some(job) = job else {
+                continue;
+            };
+            let name = ["shadow", "shadow_far"][k];
+            self.prepare_shadow_job(queue, scene, input, size, k, job);
+            let probe = timer.as_deref_mut().map(|t| t.pass(name));
+            // The first band clears the whole layer; the others add to it.
+            let load = if job.bands.start == 0 { wgpu::LoadOp::Clear(1.0) } else { wgpu::LoadOp::Load };
+            let desc = wgpu::RenderPassDescriptor {
+                label: Some(name),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.shadow_map.layers[2 * k + job.layer as usize],
+                    depth_ops: Some(wgpu::Operations { load, store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            };
+            let mut pass = ProbedPass::begin(encoder, desc, probe);
+            let [x, y, w, h] = job.scissor();
+            pass.set_scissor_rect(x, y, w, h);
+            self.terrain.draw_shadow(&mut pass, k, &self.shadow_frame_bind_groups[k]);
+            if let Some(forest) = &self.forest {
+                forest.draw_shadow(&mut pass, k, &self.shadow_frame_bind_groups[k]);
             }
+            passes.push((name, pass.finish()));
         }
         let probe = timer.as_deref_mut().map(|t| t.pass("sky"));
         passes.push(("sky", self.sky.record(encoder, targets, &self.frame_bind_group, probe)));
@@ -352,7 +378,7 @@ impl Renderer {
         timer: Option<&mut GpuTimer>,
     ) -> u64 {
         // The trees alone carry no shadows: nothing else is drawn to cast them.
-        self.write_frame_uniforms(queue, scene, input, targets.view_size(), false);
+        self.write_frame_uniforms(queue, input, targets.view_size(), false);
         let drawn = self.prepare_forest(queue, scene, input, targets.view_size());
         if let Some(forest) = &self.forest {
             let probe = timer.map(|t| t.pass("forest"));
@@ -361,30 +387,88 @@ impl Renderer {
         drawn
     }
 
-    /// Writes the frame's uniforms, and with `shadows` the sun's view for the shadow pass.
-    fn write_frame_uniforms(&self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), shadows: bool) {
+    /// Decides which cascades this frame samples and what each draws: nothing while its map
+    /// still serves, else a band of its successor (or all of it when nothing can be sampled).
+    fn plan_shadows(&mut self, scene: &Scene, input: &FrameInput, size: (u32, u32)) -> [Option<shadow_cache::ShadowJob>; shadow::CASCADES] {
+        // The far cascade spans the streamed forest (or 400 m) each side of the camera, the
+        // near one 300 m, inside it (less what a kept map may lag).
+        let reach = if scene.streams_forest() { self.settings.forest_distance_m } else { 400.0 };
+        // The far map is sampled only within its held square (see `held_half_side`), which
+        // must span the reach.
+        let held = shadow_cache::held_half_side();
+        let far = 2.0 * reach.clamp(100.0, 3_000.0) / held;
+        let extents = [far.min(600.0), far];
+        let depth = far + 2_000.0;
+        let sun = input.sun.direction();
+        // The maps are centred on the ground under the camera, not on the camera: from the
+        // air, a map centred on the camera would hold ground the sun's ray through the camera
+        // meets far away, and none of the ground around it.
+        let camera = input.camera.position;
+        let nadir = glam::DVec3::new(camera.x, camera.y, scene.terrain.heightmap.height_at(camera.truncate()));
+        self.shadow_centre = nadir;
+        let mut jobs = [None, None];
+        for (k, extent) in extents.into_iter().enumerate() {
+            let wanted = shadow_cache::CascadeKey::wanted(nadir, sun, extent, depth);
+            self.cascades_used[k] = k + 1 == shadow::CASCADES || sees_ground_inside(scene, input, size, self.settings.draw_distance_m, &wanted);
+            if self.cascades_used[k] {
+                jobs[k] = self.shadow_cache[k].advance(&wanted, shadow::REFRESH_BANDS[k]);
+            }
+        }
+        jobs
+    }
+
+    /// Uploads what cascade `k` draws for `job`: the sun's view, and the terrain chunks and
+    /// the trees inside the job's bands.
+    fn prepare_shadow_job(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), k: usize, job: &shadow_cache::ShadowJob) {
+        let sun_view_proj = job.key.view_proj(input.camera.position);
+        let mut sun_view = FrameUniforms::new(input, &self.settings, size);
+        sun_view.view_proj = sun_view_proj.as_mat4().to_cols_array_2d();
+        queue.write_buffer(&self.shadow_frame_buffers[k], 0, bytemuck::bytes_of(&sun_view));
+        // The bands' rows stretched to the whole clip space: the volume to cull against.
+        let (y0, y1) = job.clip_y();
+        let band = glam::DMat4::from_translation(glam::DVec3::new(0.0, -(y0 + y1) / (y1 - y0), 0.0))
+            * glam::DMat4::from_scale(glam::DVec3::new(1.0, 2.0 / (y1 - y0), 1.0))
+            * sun_view_proj;
+        self.terrain.prepare_shadow(queue, &scene.terrain, input, &self.settings, k, band);
+        let tiles = &self.tiles;
+        if let Some(forest) = &mut self.forest {
+            let trees = scene.trees.iter().chain(tiles.trees());
+            forest.prepare_casters(&self.device, queue, trees, input, k, sun_view_proj, job.key.extent_m, (y0, y1));
+        }
+    }
+
+    /// Writes the frame's uniforms, with `shadows` the cascades it samples.
+    fn write_frame_uniforms(&self, queue: &wgpu::Queue, input: &FrameInput, size: (u32, u32), shadows: bool) {
         let mut uniforms = FrameUniforms::new(input, &self.settings, size);
         if shadows {
-            // The far cascade spans the streamed forest (or 400 m) each side of the camera, the
-            // near one 150 m, inside it.
-            let reach = if scene.streams_forest() { self.settings.forest_distance_m } else { 400.0 };
-            let far = 2.0 * reach.clamp(100.0, 3_000.0);
-            let extents = [far.min(300.0), far];
-            let mut matrices = [[[0.0f32; 4]; 4]; shadow::CASCADES];
+            let mut matrices = [glam::Mat4::IDENTITY.to_cols_array_2d(); shadow::CASCADES];
             let mut biases = [0.0f32; shadow::CASCADES];
-            for (k, extent) in extents.into_iter().enumerate() {
-                let depth = far + 2_000.0;
-                let mut sun_view = uniforms;
-                sun_view.view_proj = shadow::shadow_view_proj(input, extent, depth).as_mat4().to_cols_array_2d();
-                queue.write_buffer(&self.shadow_frame_buffers[k], 0, bytemuck::bytes_of(&sun_view));
-                matrices[k] = sun_view.view_proj;
-                // Three texels of slope bias (the 3×3 filter reaches a texel out), in depth units.
-                let texel = extent / f64::from(shadow::SHADOW_SIZE);
-                biases[k] = (3.0 * texel / (2.0 * depth)) as f32;
+            let mut layers = [-1.0f32; shadow::CASCADES];
+            for (k, cache) in self.shadow_cache.iter().enumerate() {
+                let Some((layer, key)) = cache.front().filter(|_| self.cascades_used[k]) else {
+                    continue;
+                };
+                matrices[k] = key.view_proj(input.camera.position).as_mat4().to_cols_array_2d();
+                // Three texels of slope bias (the filter reaches 1.5 texels out), in depth units.
+                biases[k] = (3.0 * key.texel_m() / (2.0 * key.depth_m)) as f32;
+                layers[k] = (2 * k) as f32 + layer as f32;
             }
             uniforms.shadow_view_proj = matrices[0];
             uniforms.shadow_far_view_proj = matrices[1];
             uniforms.shadow = [1.0, biases[0], 1.0 / shadow::SHADOW_SIZE as f32, biases[1]];
+            uniforms.shadow_layers = [layers[0], layers[1], 0.0, 0.0];
+            // The near cascade is sampled around this frame's own centre point, where every map
+            // it may be holding reaches, fading to the far one over the last tenth of it.
+            // Likewise the far one, fading to no shadow.
+            let outer = shadow_cache::held_half_side();
+            let region = |k: usize| {
+                self.shadow_cache[k].front().map_or([0.0; 4], |(_, key)| {
+                    let centre = key.view_proj(input.camera.position).project_point3(self.shadow_centre - input.camera.position);
+                    [centre.x as f32, centre.y as f32, (outer - 0.1) as f32, outer as f32]
+                })
+            };
+            uniforms.shadow_near_region = region(0);
+            uniforms.shadow_far_region = region(1);
         }
         queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&uniforms));
     }
@@ -408,4 +492,22 @@ impl Renderer {
         let fade = if scene.streams_forest() { (0.8 * fd, fd) } else { (0.0, 0.0) };
         forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle, fade)
     }
+}
+
+/// Whether the camera of `input` may see ground (or trees on it) inside the cascade of `key`:
+/// the box around the map's footprint on the ground, from the lowest ground under it to the
+/// trees over the highest.
+fn sees_ground_inside(scene: &Scene, input: &FrameInput, size: (u32, u32), draw_distance: f64, key: &shadow_cache::CascadeKey) -> bool {
+    /// Above the highest ground sample: the tallest trees, and peaks between the samples read.
+    const ABOVE_GROUND_M: f64 = 80.0;
+    let eye = input.camera.position;
+    // The footprint over the scenario's whole height range first, then over the ground's
+    // own range under that.
+    let (lo, hi) = scene.height_range_m;
+    let (a, b) = key.ground_box(lo, hi + ABOVE_GROUND_M);
+    let (lo, hi) = scene.terrain.heightmap.height_bounds_in(a.truncate(), b.truncate());
+    let (a, b) = key.ground_box(f64::from(lo) - 1.0, f64::from(hi) + ABOVE_GROUND_M);
+    let aspect = f64::from(size.0) / f64::from(size.1);
+    let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, draw_distance));
+    frustum.intersects_box(a - eye, b - eye)
 }

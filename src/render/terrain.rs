@@ -43,11 +43,68 @@ pub struct TerrainPass {
     layout: wgpu::BindGroupLayout,
     bind_group: wgpu::BindGroup,
     lods: Vec<LodMesh>,
-    instances: wgpu::Buffer,
-    /// Instance range of each level of detail in this frame's instance buffer.
-    draws: Vec<(u32, std::ops::Range<u32>)>,
+    /// The chunks the camera sees this frame.
+    view: ChunkSet,
+    /// The chunks each shadow cascade's map covers, as of its last drawing.
+    shadow: [ChunkSet; super::shadow::CASCADES],
     /// Bytes of the height and normal textures.
     texture_bytes: u64,
+}
+
+/// A set of chunks to draw: their instances and each level's range of them.
+struct ChunkSet {
+    instances: wgpu::Buffer,
+    draws: Vec<(u32, std::ops::Range<u32>)>,
+}
+
+impl ChunkSet {
+    fn new(device: &wgpu::Device, terrain: &Terrain) -> Self {
+        let chunk_count = u64::from(terrain.chunks.chunks_x * terrain.chunks.chunks_y);
+        let instances = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("terrain chunk instances"),
+            size: chunk_count * std::mem::size_of::<ChunkInstance>() as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        ChunkSet { instances, draws: Vec::new() }
+    }
+
+    /// Uploads the chunks `frustum` (camera-relative) holds, seen from `input`'s camera: one
+    /// draw per level, levels near to far, and each level's chunks front to back, so that the
+    /// nearer ground hides the farther before it is shaded (early depth test).
+    fn upload(&mut self, queue: &wgpu::Queue, terrain: &Terrain, input: &FrameInput, frustum: &Frustum, settings: &RenderDesc, lods: &[LodMesh]) -> TerrainStats {
+        let hm = &terrain.heightmap;
+        let eye = input.camera.position;
+        let mut selected = terrain.chunks.select(hm, eye, frustum, settings.draw_distance_m, settings.lod_distance_m);
+        selected.sort_by(|a, b| a.lod.cmp(&b.lod).then(a.distance_m.total_cmp(&b.distance_m)));
+        let cells = terrain.chunks.chunk_cells;
+        let instances: Vec<ChunkInstance> = selected
+            .iter()
+            .map(|d| {
+                let cell = (d.chunk.0 * cells, d.chunk.1 * cells);
+                // f64 subtraction first: only the small camera-relative offset reaches f32.
+                let corner = hm.origin + DVec2::new(f64::from(cell.0), f64::from(cell.1)) * hm.spacing;
+                let rel = corner - eye.truncate();
+                ChunkInstance {
+                    rel_origin: rel.as_vec2().to_array(),
+                    cell_origin: [cell.0, cell.1],
+                    skirt_depth: terrain.chunks.skirt_depth(d.chunk.0, d.chunk.1),
+                }
+            })
+            .collect();
+        queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&instances));
+        self.draws.clear();
+        let mut stats = TerrainStats { chunks: selected.len() as u32, triangles: 0 };
+        let mut start = 0usize;
+        while start < selected.len() {
+            let lod = selected[start].lod;
+            let end = start + selected[start..].iter().take_while(|d| d.lod == lod).count();
+            self.draws.push((lod, start as u32..end as u32));
+            stats.triangles += u64::from(lods[lod as usize].index_count / 3) * (end - start) as u64;
+            start = end;
+        }
+        stats
+    }
 }
 
 /// What the terrain pass drew in a frame.
@@ -160,16 +217,11 @@ impl TerrainPass {
                 }
             })
             .collect();
-        let chunk_count = u64::from(terrain.chunks.chunks_x * terrain.chunks.chunks_y);
-        let instances = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("terrain chunk instances"),
-            size: chunk_count * std::mem::size_of::<ChunkInstance>() as u64,
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
         let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format), shaders);
         let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None, shaders);
-        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, instances, draws: Vec::new(), texture_bytes }
+        let view = ChunkSet::new(device, terrain);
+        let shadow = std::array::from_fn(|_| ChunkSet::new(device, terrain));
+        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, view, shadow, texture_bytes }
     }
 
     /// Bytes of the terrain's textures.
@@ -264,39 +316,15 @@ impl TerrainPass {
         settings: &RenderDesc,
         size: (u32, u32),
     ) -> TerrainStats {
-        let hm = &terrain.heightmap;
         let aspect = f64::from(size.0) / f64::from(size.1);
         let frustum = Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, settings.draw_distance_m));
-        let eye = input.camera.position;
-        let mut selected = terrain.chunks.select(hm, eye, &frustum, settings.draw_distance_m, settings.lod_distance_m);
-        selected.sort_by_key(|d| (d.lod, d.chunk.1, d.chunk.0));
-        let cells = terrain.chunks.chunk_cells;
-        let instances: Vec<ChunkInstance> = selected
-            .iter()
-            .map(|d| {
-                let cell = (d.chunk.0 * cells, d.chunk.1 * cells);
-                // f64 subtraction first: only the small camera-relative offset reaches f32.
-                let corner = hm.origin + DVec2::new(f64::from(cell.0), f64::from(cell.1)) * hm.spacing;
-                let rel = corner - eye.truncate();
-                ChunkInstance {
-                    rel_origin: rel.as_vec2().to_array(),
-                    cell_origin: [cell.0, cell.1],
-                    skirt_depth: terrain.chunks.skirt_depth(d.chunk.0, d.chunk.1),
-                }
-            })
-            .collect();
-        queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&instances));
-        self.draws.clear();
-        let mut stats = TerrainStats { chunks: selected.len() as u32, triangles: 0 };
-        let mut start = 0usize;
-        while start < selected.len() {
-            let lod = selected[start].lod;
-            let end = start + selected[start..].iter().take_while(|d| d.lod == lod).count();
-            self.draws.push((lod, start as u32..end as u32));
-            stats.triangles += u64::from(self.lods[lod as usize].index_count / 3) * (end - start) as u64;
-            start = end;
-        }
-        stats
+        self.view.upload(queue, terrain, input, &frustum, settings, &self.lods)
+    }
+
+    /// Chooses the chunks inside shadow cascade `cascade`'s volume, `sun_view_proj`
+    /// (camera-relative, as the camera of `input` sees them), at the levels the camera draws.
+    pub fn prepare_shadow(&mut self, queue: &wgpu::Queue, terrain: &Terrain, input: &FrameInput, settings: &RenderDesc, cascade: usize, sun_view_proj: glam::DMat4) {
+        self.shadow[cascade].upload(queue, terrain, input, &Frustum::from_view_proj(sun_view_proj), settings, &self.lods);
     }
 
     /// Records the pass: loads `color` (the sky), clears `depth`, draws the prepared chunks.
@@ -309,22 +337,23 @@ impl TerrainPass {
     ) -> crate::budget::PassWork {
         // Reversed Z: depth clears to 0, infinitely far.
         let mut pass = super::begin_scene_pass(encoder, "terrain", targets, wgpu::LoadOp::Clear(0.0), probe);
-        self.draw_chunks(&mut pass, &self.pipeline, frame_bind_group);
+        self.draw_chunks(&mut pass, &self.view, &self.pipeline, frame_bind_group);
         pass.finish()
     }
 
-    /// Draws the prepared chunks into the shadow pass (`frame_bind_group` holds the sun's view).
-    pub fn draw_shadow(&self, pass: &mut crate::budget::ProbedPass<'_>, frame_bind_group: &wgpu::BindGroup) {
-        self.draw_chunks(pass, &self.shadow_pipeline, frame_bind_group);
+    /// Draws cascade `cascade`'s chunks into its shadow pass (`frame_bind_group` holds the
+    /// sun's view).
+    pub fn draw_shadow(&self, pass: &mut crate::budget::ProbedPass<'_>, cascade: usize, frame_bind_group: &wgpu::BindGroup) {
+        self.draw_chunks(pass, &self.shadow[cascade], &self.shadow_pipeline, frame_bind_group);
     }
 
-    /// The prepared chunks, one instanced draw per level of detail.
-    fn draw_chunks(&self, pass: &mut crate::budget::ProbedPass<'_>, pipeline: &wgpu::RenderPipeline, frame_bind_group: &wgpu::BindGroup) {
+    /// The prepared chunks of `set`, one instanced draw per level of detail.
+    fn draw_chunks(&self, pass: &mut crate::budget::ProbedPass<'_>, set: &ChunkSet, pipeline: &wgpu::RenderPipeline, frame_bind_group: &wgpu::BindGroup) {
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);
-        pass.set_vertex_buffer(1, self.instances.slice(..));
-        for (lod, range) in &self.draws {
+        pass.set_vertex_buffer(1, set.instances.slice(..));
+        for (lod, range) in &set.draws {
             let mesh = &self.lods[*lod as usize];
             pass.set_vertex_buffer(0, mesh.vertices.slice(..));
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);

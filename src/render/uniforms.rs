@@ -29,6 +29,9 @@ pub struct FrameUniforms {
     pub shadow_view_proj: [[f32; 4]; 4],
     pub shadow_far_view_proj: [[f32; 4]; 4],
     pub shadow: [f32; 4],
+    pub shadow_layers: [f32; 4],
+    pub shadow_near_region: [f32; 4],
+    pub shadow_far_region: [f32; 4],
 }
 
 fn vec4(v: Vec3) -> [f32; 4] {
@@ -70,6 +73,9 @@ impl FrameUniforms {
             shadow_view_proj: glam::Mat4::IDENTITY.to_cols_array_2d(),
             shadow_far_view_proj: glam::Mat4::IDENTITY.to_cols_array_2d(),
             shadow: [0.0; 4],
+            shadow_layers: [-1.0; 4],
+            shadow_near_region: [0.0; 4],
+            shadow_far_region: [0.0; 4],
         }
     }
 }

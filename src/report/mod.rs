@@ -3,6 +3,7 @@
 //! time: the paper's Table 1 with a number for error.
 
 pub mod bench;
+pub mod frames;
 pub mod metrics;
 pub mod plot;
 

@@ -23,12 +23,14 @@ pub struct ChunkLayout {
 }
 
 /// One chunk to draw at one level of detail.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChunkDraw {
     /// Chunk column (east) and row (north).
     pub chunk: (u32, u32),
     /// Level of detail: grid step 2^lod cells.
     pub lod: u32,
+    /// Distance from the eye to the chunk's bounding box, metres.
+    pub distance_m: f64,
 }
 
 /// A vertex of a chunk template: cell offset within the chunk, and 1 for a skirt vertex.
@@ -103,7 +105,7 @@ impl ChunkLayout {
                     continue;
                 }
                 let level = (d.max(lod_distance) / lod_distance).log2().floor() as u32;
-                out.push(ChunkDraw { chunk: (cx, cy), lod: level.min(self.lod_count() - 1) });
+                out.push(ChunkDraw { chunk: (cx, cy), lod: level.min(self.lod_count() - 1), distance_m: d });
             }
         }
         out

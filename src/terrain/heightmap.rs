@@ -131,6 +131,27 @@ impl Heightmap {
         self.heights.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &h| (lo.min(h), hi.max(h)))
     }
 
+    /// Lowest and highest sample of the cells the world rectangle `lo`..`hi` touches (clamped to the grid),
+    /// reading at most 128 × 128 samples: a larger rectangle is read with a stride, so a peak
+    /// between the samples read may be missed; callers leave a margin.
+    pub fn height_bounds_in(&self, lo: DVec2, hi: DVec2) -> (f32, f32) {
+        let index = |w: DVec2| ((w - self.origin) / self.spacing).floor();
+        let (a, b) = (index(lo.min(hi)), index(lo.max(hi)) + 1.0);
+        let clamp_x = |v: f64| v.clamp(0.0, (self.width - 1) as f64) as usize;
+        let clamp_y = |v: f64| v.clamp(0.0, (self.height - 1) as f64) as usize;
+        let (i0, i1, j0, j1) = (clamp_x(a.x), clamp_x(b.x), clamp_y(a.y), clamp_y(b.y));
+        let stride = |n: usize| n.div_ceil(128).max(1);
+        let (si, sj) = (stride(i1 - i0 + 1), stride(j1 - j0 + 1));
+        let mut bounds = (f32::MAX, f32::MIN);
+        for j in (j0..=j1).step_by(sj) {
+            for i in (i0..=i1).step_by(si) {
+                let h = self.heights[j * self.width + i];
+                bounds = (bounds.0.min(h), bounds.1.max(h));
+            }
+        }
+        bounds
+    }
+
     /// Height gradient (∂z/∂x, ∂z/∂y) at sample (i, j) by central differences, one-sided at
     /// the edges of the grid.
     pub fn gradient(&self, i: usize, j: usize) -> DVec2 {
@@ -198,6 +219,15 @@ impl Heightmap {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn height_bounds_in_a_rectangle_read_only_its_samples() {
+        // 3 × 3 samples 10 m apart, north row first: the peak (9) in the north-east corner.
+        let hm = super::Heightmap::from_rows_north_first(3, 3, &[1.0, 2.0, 9.0, 1.0, 5.0, 3.0, 0.0, 1.0, 2.0], glam::DVec2::ZERO, glam::DVec2::splat(20.0));
+        assert_eq!(hm.height_bounds_in(glam::DVec2::ZERO, glam::DVec2::splat(9.0)), (0.0, 5.0));
+        assert_eq!(hm.height_bounds_in(glam::DVec2::splat(-50.0), glam::DVec2::splat(50.0)), (0.0, 9.0));
+        assert_eq!(hm.height_bounds_in(glam::DVec2::new(19.0, 19.0), glam::DVec2::new(100.0, 100.0)), (2.0, 9.0), "the cells the rectangle touches");
+    }
+
     use super::*;
 
     /// Builds a heightmap from z = f(x, y) sampled on a grid (north row first, as an image).

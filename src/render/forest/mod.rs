@@ -78,6 +78,19 @@ impl InstanceList {
     }
 }
 
+impl TreeInstance {
+    /// Tree `t` for a camera at world `eye`.
+    fn of(t: &Tree, eye: glam::DVec3) -> Self {
+        let yaw = t.yaw_deg.to_radians();
+        TreeInstance {
+            base: (t.base - eye).as_vec3().to_array(),
+            height: t.height as f32,
+            yaw: [yaw.cos() as f32, yaw.sin() as f32],
+            stand: [t.spacing_m as f32, t.ground_normal_z as f32],
+        }
+    }
+}
+
 const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 4] = wgpu::vertex_attr_array![5 => Float32x3, 6 => Float32, 7 => Float32x2, 8 => Float32x2];
 
 fn instance_layout() -> wgpu::VertexBufferLayout<'static> {
@@ -101,6 +114,8 @@ struct SpeciesGpu {
     far: InstanceList,
     /// Whether this frame crossfades to the far mode.
     crossfade: bool,
+    /// Per shadow cascade, the trees casting into its map as of its last drawing.
+    casters: [InstanceList; crate::render::shadow::CASCADES],
 }
 
 impl SpeciesGpu {
@@ -205,6 +220,7 @@ impl ForestPass {
             near: InstanceList::new(device, count),
             far: InstanceList::new(device, 1),
             crossfade: false,
+            casters: std::array::from_fn(|_| InstanceList::new(device, 1)),
         }
     }
 
@@ -239,7 +255,8 @@ impl ForestPass {
         let (fade_start, fade_end) = (0.8 * params.far_distance_m, params.far_distance_m);
         let lod_on = self.pipelines.contains_key(&(self.far_mode, Role::Far)) && self.far_mode != self.mode;
         let mut near_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
-        let mut far_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
+        // With their distances: the far mode keeps early depth testing, so it draws front to back.
+        let mut far_lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
         let mut drawn = 0;
         for t in trees {
             let bounds = self.species[t.species].bounds;
@@ -250,14 +267,7 @@ impl ForestPass {
             if near > draw_distance || !frustum.intersects_box(centre - r, centre + r) {
                 continue;
             }
-            let yaw = t.yaw_deg.to_radians();
-            let base = (t.base - eye).as_vec3();
-            let instance = TreeInstance {
-                base: base.to_array(),
-                height: t.height as f32,
-                yaw: [yaw.cos() as f32, yaw.sin() as f32],
-                stand: [t.spacing_m as f32, t.ground_normal_z as f32],
-            };
+            let instance = TreeInstance::of(t, eye);
             let distance = centre.length();
             let crossfades = lod_on && self.species[t.species].lightfield.is_some();
             drawn += 1;
@@ -265,12 +275,14 @@ impl ForestPass {
                 near_lists[t.species].push(instance);
             }
             if crossfades && distance > fade_start {
-                far_lists[t.species].push(instance);
+                far_lists[t.species].push((distance, instance));
             }
         }
-        for ((s, near), far) in self.species.iter_mut().zip(&near_lists).zip(&far_lists) {
+        for ((s, near), far) in self.species.iter_mut().zip(&near_lists).zip(&mut far_lists) {
+            far.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+            let far: Vec<TreeInstance> = far.iter().map(|(_, t)| *t).collect();
             s.near.upload(device, queue, near);
-            s.far.upload(device, queue, far);
+            s.far.upload(device, queue, &far);
             s.crossfade = lod_on && s.lightfield.is_some();
             if let Some((_, bake)) = &s.lightfield {
                 let b = bake.bounds;
@@ -331,25 +343,63 @@ impl ForestPass {
         (pass.finish(), by_mode)
     }
 
-    /// Draws this frame's trees into the shadow pass (`frame_bind_group` holds the sun's view):
-    /// near trees in the main mode, distant ones in the far mode (shadows do not crossfade; a
-    /// tree in the band casts both, which is the same shadow twice).
-    pub fn draw_shadow(&self, pass: &mut ProbedPass<'_>, frame_bind_group: &wgpu::BindGroup) {
+    /// Uploads the trees (of `trees`) that cast into shadow cascade `cascade`'s map while it
+    /// draws clip-space rows `clip_y` (low, high) of `sun_view_proj` (camera-relative, a map
+    /// `extent_m` metres across), for the camera of `input`. Returns the casters.
+    #[allow(clippy::too_many_arguments)]
+    pub fn prepare_casters<'t>(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        trees: impl Iterator<Item = &'t Tree>,
+        input: &FrameInput,
+        cascade: usize,
+        sun_view_proj: glam::DMat4,
+        extent_m: f64,
+        clip_y: (f64, f64),
+    ) -> u64 {
+        let eye = input.camera.position;
+        // Clip space is two units across the map's `extent_m`.
+        let to_clip = 2.0 / extent_m;
+        let mut lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
+        let mut count = 0;
+        for t in trees {
+            let bounds = self.species[t.species].bounds;
+            let radius = f64::from(bounds.radius) * t.height;
+            let centre = t.base + glam::DVec3::Z * (f64::from(bounds.center.z) * t.height) - eye;
+            let p = sun_view_proj.project_point3(centre);
+            let r = radius * to_clip;
+            if p.x.abs() > 1.0 + r || p.y < clip_y.0 - r || p.y > clip_y.1 + r {
+                continue;
+            }
+            lists[t.species].push(TreeInstance::of(t, eye));
+            count += 1;
+        }
+        for (s, trees) in self.species.iter_mut().zip(&lists) {
+            s.casters[cascade].upload(device, queue, trees);
+        }
+        count
+    }
+
+    /// Draws cascade `cascade`'s casters into its shadow pass (`frame_bind_group` holds the
+    /// sun's view), in the caster mode of the tree mode.
+    pub fn draw_shadow(&self, pass: &mut ProbedPass<'_>, cascade: usize, frame_bind_group: &wgpu::BindGroup) {
+        let mode = pipelines::caster_mode(self.mode);
+        let Some(pipeline) = self.shadow_pipelines.get(&mode) else {
+            return;
+        };
         pass.set_bind_group(0, frame_bind_group, &[]);
+        pass.set_pipeline(pipeline);
         for s in &self.species {
             let Some((textures, _)) = &s.lightfield else {
                 continue;
             };
+            // Drawn even when empty: a band's draws are then one per species, whatever trees it
+            // holds, and the bench compares work, not where the trees fall.
             pass.set_bind_group(2, &textures.bind_group, &[]);
             pass.set_bind_group(3, &s.uniform_group, &[]);
-            let lists = [(&s.near, self.mode), (&s.far, self.far_mode)];
-            for (list, mode) in lists.into_iter().take(if s.crossfade { 2 } else { 1 }) {
-                let Some(pipeline) = self.shadow_pipelines.get(&mode).filter(|_| list.count > 0) else {
-                    continue;
-                };
-                pass.set_pipeline(pipeline);
-                s.draw_list(pass, list, self.mode == TreeMode::Geometry, 36);
-            }
+            let vertices = if pipelines::card_proxy(mode, Role::All, true) { 6 } else { 36 };
+            s.draw_list(pass, &s.casters[cascade], mode == TreeMode::Geometry, vertices);
         }
     }
 }

@@ -61,15 +61,12 @@ impl ForestPass {
                 self.pipelines.insert(key, pipeline);
             }
         }
-        let far_shadow = if wanted_far(mode, far_mode) { Some(far_mode) } else { None };
-        for m in std::iter::once(mode).chain(far_shadow) {
-            if !self.shadow_pipelines.contains_key(&m) {
-                let pipeline = self.pipeline(device, m, Role::All, true);
-                self.shadow_pipelines.insert(m, pipeline);
-            }
+        let caster = caster_mode(mode);
+        if !self.shadow_pipelines.contains_key(&caster) {
+            let pipeline = self.pipeline(device, caster, Role::All, true);
+            self.shadow_pipelines.insert(caster, pipeline);
         }
     }
-
 
     /// `shadow`: the depth-only variant drawn from the sun into the shadow map.
     fn pipeline(&self, device: &wgpu::Device, mode: TreeMode, role: Role, shadow: bool) -> wgpu::RenderPipeline {
@@ -99,8 +96,9 @@ impl ForestPass {
         let (vs, fs) = match (geometry, shadow) {
             (true, false) => ("vs_scene", "fs_scene"),
             (true, true) => ("vs_scene", "fs_shadow_mesh"),
-            (false, false) => (if card { "vs_card" } else { "vs_main" }, "fs_main"),
-            (false, true) => ("vs_main", "fs_shadow"),
+            (false, false) => if card { ("vs_card", "fs_card") } else { ("vs_main", "fs_main") },
+            // Impostors cast as billboards (see `caster_mode`).
+            (false, true) => ("vs_shadow_card", "fs_shadow_card"),
         };
         let targets: &[Option<wgpu::ColorTargetState>] = if shadow { &[] } else { &[Some(self.format.into())] };
         let (depth_format, depth_compare) = if shadow {
@@ -130,8 +128,18 @@ impl ForestPass {
     }
 }
 
-/// Whether the pipeline draws each tree as a camera-facing card (6 vertices) instead of its
-/// proxy cube (36): billboards beyond the far distance, seen from far outside their spheres.
+/// How trees cast into the shadow maps when drawn in `mode`: meshes as meshes, and every
+/// impostor as a billboard on a sun-facing card. The map is sampled where the sun enters a
+/// crown, outside it, so a caster needs its silhouette as the sun sees it, which the view
+/// nearest the sun holds, and not the depth within the crown that the costly modes find
+/// (measured: a hybrid caster costs some hundred times a card).
+pub(super) fn caster_mode(mode: TreeMode) -> TreeMode {
+    if mode == TreeMode::Geometry { TreeMode::Geometry } else { TreeMode::Billboard }
+}
+
+/// Whether the pipeline draws each tree as a card (6 vertices) instead of its proxy cube
+/// (36): billboards beyond the far distance, seen from far outside their spheres, face the
+/// camera; billboards in the shadow map face the sun.
 pub(super) fn card_proxy(mode: TreeMode, role: Role, shadow: bool) -> bool {
-    mode == TreeMode::Billboard && role == Role::Far && !shadow
+    mode == TreeMode::Billboard && (role == Role::Far || shadow)
 }
