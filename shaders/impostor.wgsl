@@ -480,13 +480,21 @@ struct Shaded {
     clip: vec4<f32>,
 };
 
-fn shade(in: ProxyOut, h: Hit) -> Shaded {
+// `distant`: a billboard past the far distance, whose path is read from the view nearest the
+// sun alone (a third of the fetches; its pixels span a texel or more of the views).
+fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     let albedo = h.colour.rgb / max(h.colour.a, 1e-4);
     let occlusion = clamp(h.occlusion / max(h.colour.a, 1e-4), 0.0, 1.0);
     let local = g_eye + h.t * g_ray;
     let rel = in.centre + rotate_yaw(local * in.radius, in.yaw);
     // The sun's path through the crown to P_v, in tree heights (local units × radius).
-    let path = light_path(local, ViewWeights(in.sun_views, in.sun_weights), in.lod) * species.sphere.w;
+    let sun_views = ViewWeights(in.sun_views, in.sun_weights);
+    var path: f32;
+    if (distant) {
+        path = view_light_path(local, sun_views.views[nearest_view(sun_views)], in.lod).x * species.sphere.w;
+    } else {
+        path = light_path(local, sun_views, in.lod) * species.sphere.w;
+    }
     let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = rel + frame.sun_dir.xyz * (path * in.radius / species.sphere.w + 0.05 * in.radius);
@@ -507,7 +515,7 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     if (!h.found) {
         discard;
     }
-    let shaded = shade(in, h);
+    let shaded = shade(in, h, false);
     var out: ImpostorOut;
     out.colour = shaded.colour;
     out.depth = clamp(shaded.clip.z / shaded.clip.w, 0.0, 1.0);
@@ -527,7 +535,7 @@ fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
     if (!h.found) {
         discard;
     }
-    return shade(in, h).colour;
+    return shade(in, h, true).colour;
 }
 
 // A billboard's shadow: where the view nearest the sun covers the sun-facing card. Billboards

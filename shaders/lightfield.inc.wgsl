@@ -79,16 +79,22 @@ fn light_path(p: vec3<f32>, w: ViewWeights, lod: f32) -> f32 {
     var path = 0.0;
     var total = 0.0;
     for (var i = 0u; i < 3u; i++) {
-        let v = w.views[i];
-        let uv = view_uv(v, p);
-        let colour = textureSampleLevel(lf_colour, lf_sampler, uv, i32(v), lod);
-        let depth = textureSampleLevel(lf_data, lf_sampler, uv, i32(v), lod).x;
-        if (colour.a >= 0.25) {
-            // z of the first surface the sun meets, against p's own z along the view axis.
-            let entry = 1.0 - 2.0 * depth;
-            path += w.weights[i] * max(entry - dot(p, lf_views[v].back.xyz), 0.0);
-            total += w.weights[i];
-        }
+        let seen = view_light_path(p, w.views[i], lod);
+        path += w.weights[i] * seen.x;
+        total += w.weights[i] * seen.y;
     }
     return select(0.0, path / total, total > 0.0);
+}
+
+// The path to p as view `v` alone sees it (x), and whether it sees the tree there (y, 0 or 1).
+fn view_light_path(p: vec3<f32>, v: u32, lod: f32) -> vec2<f32> {
+    let uv = view_uv(v, p);
+    let colour = textureSampleLevel(lf_colour, lf_sampler, uv, i32(v), lod);
+    let depth = textureSampleLevel(lf_data, lf_sampler, uv, i32(v), lod).x;
+    if (colour.a < 0.25) {
+        return vec2<f32>(0.0);
+    }
+    // z of the first surface the sun meets, against p's own z along the view axis.
+    let entry = 1.0 - 2.0 * depth;
+    return vec2<f32>(max(entry - dot(p, lf_views[v].back.xyz), 0.0), 1.0);
 }
