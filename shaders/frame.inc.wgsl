@@ -43,31 +43,34 @@ struct Frame {
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 
 // The sun's visibility at camera-relative point `rel`: V of Fang et al. eq. 10, from the
-// near cascade around the frame's centre, else the far one, blended across the seam, each
-// with 4×4 texels of percentage-closer filtering; 1 outside both or without shadows.
+// near cascade around the frame's centre, else the far one, dithered across the seam, with
+// 4×4 texels of percentage-closer filtering; 1 outside both or without shadows.
 fn sun_visibility(rel: vec3<f32>) -> f32 {
     if (frame.shadow.x < 0.5) {
         return 1.0;
     }
-    let near_layer = i32(frame.shadow_layers.x);
+    let p_near = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
+    let p_far = frame.shadow_far_view_proj * vec4<f32>(rel, 1.0);
+    // Across the near cascade's edge each point takes one cascade or the other, the near one
+    // with the probability of its share, by a noise fixed to the far map's texels (so it stays
+    // put on the ground): one filtered lookup a pixel, where a blend would cost two.
     var near_share = 0.0;
-    var near = 1.0;
-    if (near_layer >= 0) {
-        let p = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
-        near_share = region_share(p.xy, frame.shadow_near_region);
-        if (near_share > 0.0) {
-            near = filtered_shadow(p.xyz, near_layer, frame.shadow.y);
-        }
+    if (frame.shadow_layers.x >= 0.0) {
+        near_share = region_share(p_near.xy, frame.shadow_near_region);
     }
-    var far = 1.0;
-    if (near_share < 1.0) {
-        let p = frame.shadow_far_view_proj * vec4<f32>(rel, 1.0);
-        let far_share = region_share(p.xy, frame.shadow_far_region);
-        if (far_share > 0.0) {
-            far = mix(1.0, filtered_shadow(p.xyz, i32(frame.shadow_layers.y), frame.shadow.w), far_share);
-        }
-    }
-    return mix(far, near, near_share);
+    let use_near = near_share > texel_noise(p_far.xy);
+    let p = select(p_far.xyz, p_near.xyz, use_near);
+    let layer = i32(select(frame.shadow_layers.y, frame.shadow_layers.x, use_near));
+    let lit = filtered_shadow(p, layer, select(frame.shadow.w, frame.shadow.y, use_near));
+    // Past the far cascade's region, shadows fade out.
+    let far_share = region_share(p_far.xy, frame.shadow_far_region);
+    return select(mix(1.0, lit, far_share), lit, use_near);
+}
+
+// Interleaved gradient noise (as `dither`) on the far map's texel grid at clip point p.
+fn texel_noise(p: vec2<f32>) -> f32 {
+    let texel = floor(p * (0.5 / frame.shadow.z));
+    return fract(52.9829189 * fract(dot(texel, vec2<f32>(0.06711056, 0.00583715))));
 }
 
 // How much a cascade serves clip-space point p of its map: 1 inside its region r (centre xy,
