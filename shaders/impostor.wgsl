@@ -480,8 +480,8 @@ struct Shaded {
     clip: vec4<f32>,
 };
 
-// `distant`: a billboard past the far distance, whose path is read from the view nearest the
-// sun alone (a third of the fetches; its pixels span a texel or more of the views).
+// `distant`: a billboard (the far mode), whose path is read from the view nearest the sun
+// alone (a third of the fetches; a distant tree's pixels span a texel or more of the views).
 fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     let albedo = h.colour.rgb / max(h.colour.a, 1e-4);
     let occlusion = clamp(h.occlusion / max(h.colour.a, 1e-4), 0.0, 1.0);
@@ -515,7 +515,9 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     if (!h.found) {
         discard;
     }
-    let shaded = shade(in, h, false);
+    // The billboard mode is shaded as the distant billboards are, so that past the crossfade
+    // band the far mode is exactly the billboard mode.
+    let shaded = shade(in, h, MODE == 1u);
     var out: ImpostorOut;
     out.colour = shaded.colour;
     out.depth = clamp(shaded.clip.z / shaded.clip.w, 0.0, 1.0);
