@@ -259,9 +259,7 @@ impl ForestPass {
         let mut far_lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
         let mut drawn = 0;
         for t in trees {
-            let bounds = self.species[t.species].bounds;
-            let radius = f64::from(bounds.radius) * t.height;
-            let centre = t.base + glam::DVec3::Z * (f64::from(bounds.center.z) * t.height) - eye;
+            let (centre, radius) = self.bounding_sphere(t, eye);
             let near = centre.length() - radius;
             let r = glam::DVec3::splat(radius);
             if near > draw_distance || !frustum.intersects_box(centre - r, centre + r) {
@@ -345,7 +343,7 @@ impl ForestPass {
 
     /// Uploads the trees (of `trees`) that cast into shadow cascade `cascade`'s map while it
     /// draws clip-space rows `clip_y` (low, high) of `sun_view_proj` (camera-relative, a map
-    /// `extent_m` metres across), for the camera of `input`. Returns the casters.
+    /// `extent_m` metres across), for the camera of `input`.
     #[allow(clippy::too_many_arguments)]
     pub fn prepare_casters<'t>(
         &mut self,
@@ -357,28 +355,30 @@ impl ForestPass {
         sun_view_proj: glam::DMat4,
         extent_m: f64,
         clip_y: (f64, f64),
-    ) -> u64 {
+    ) {
         let eye = input.camera.position;
         // Clip space is two units across the map's `extent_m`.
         let to_clip = 2.0 / extent_m;
         let mut lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
-        let mut count = 0;
         for t in trees {
-            let bounds = self.species[t.species].bounds;
-            let radius = f64::from(bounds.radius) * t.height;
-            let centre = t.base + glam::DVec3::Z * (f64::from(bounds.center.z) * t.height) - eye;
+            let (centre, radius) = self.bounding_sphere(t, eye);
             let p = sun_view_proj.project_point3(centre);
             let r = radius * to_clip;
             if p.x.abs() > 1.0 + r || p.y < clip_y.0 - r || p.y > clip_y.1 + r {
                 continue;
             }
             lists[t.species].push(TreeInstance::of(t, eye));
-            count += 1;
         }
         for (s, trees) in self.species.iter_mut().zip(&lists) {
             s.casters[cascade].upload(device, queue, trees);
         }
-        count
+    }
+
+    /// Tree `t`'s bounding sphere, centre relative to world point `eye` and radius, metres.
+    fn bounding_sphere(&self, t: &Tree, eye: glam::DVec3) -> (glam::DVec3, f64) {
+        let bounds = self.species[t.species].bounds;
+        let centre = t.base + glam::DVec3::Z * (f64::from(bounds.center.z) * t.height) - eye;
+        (centre, f64::from(bounds.radius) * t.height)
     }
 
     /// Draws cascade `cascade`'s casters into its shadow pass (`frame_bind_group` holds the
