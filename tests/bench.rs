@@ -197,8 +197,18 @@ fn bless_stores_a_baseline_that_compares() {
     let o = sylva(&["bench", "bless", baseline().to_str().unwrap(), "--to", to.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     let (code, cmp, out) = compare(baseline(), &to, &tmp("blessed"));
-    assert_eq!(code, 0, "a run against itself: {out}");
-    assert!(cmp["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same" && r["change"] == 0.0), "{out}");
+    assert_eq!(cmp["counters_identical"], true, "{out}");
+    assert!(cmp["rows"].as_array().unwrap().iter().all(|r| r["change"] == 0.0), "a run against itself: {out}");
+    // The stored copy carries the run's calibration: a run whose own calibration was too
+    // noisy to judge times (its robust CV over the limit) stays unjudged against its copy too.
+    if cmp["calibration"]["too_noisy"] == true {
+        assert!(cmp["calibration"]["new_cv"].as_f64().unwrap() > cmp["calibration"]["max_cv"].as_f64().unwrap(), "{out}");
+        assert_eq!(code, 5, "{out}");
+        assert!(cmp["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "inconclusive"), "{out}");
+    } else {
+        assert_eq!(code, 0, "a run against itself: {out}");
+        assert!(cmp["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same"), "{out}");
+    }
 }
 
 #[test]
