@@ -89,37 +89,40 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw));
 }
 
-// Corner k of 6 of a square card through the sphere's centre facing along `forward` (unit),
-// `half` metres from the centre to each side.
-fn card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, forward: vec3<f32>, half: f32) -> ProxyOut {
-    var up = vec3<f32>(0.0, 0.0, 1.0);
-    if (abs(forward.z) > 0.99) {
-        up = vec3<f32>(0.0, 1.0, 0.0);
-    }
-    let right = normalize(cross(forward, up));
-    let top = cross(right, forward);
-    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
-    let c = corners[k % 6u];
-    return proxy_vertex(inst, sphere, sphere.xyz + (c.x * right + c.y * top) * half);
+// Corner k of 6 of the card that holds the silhouette of view `v` at mip level `lod`, in that
+// view's plane through the sphere's centre: the plane the billboard mode samples, so every ray
+// through the card meets the view where the fragment shader reads it. Trilinear filtering
+// mixes levels floor(lod) and the next, so the card spans both levels' extents.
+fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) -> ProxyOut {
+    let f = lf_views[v];
+    let levels = countTrailingZeros(species.counts.w) + 1u;
+    let fine = min(u32(lod), levels - 1u);
+    let a = lf_extents[v * levels + fine];
+    let b = lf_extents[v * levels + min(fine + 1u, levels - 1u)];
+    let lo = min(a.xz, b.xz);
+    // Both empty: a card of no area (lo > hi would span the square reversed).
+    let hi = max(max(a.yw, b.yw), lo);
+    var corners = array<vec2<f32>, 6>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
+    let c = mix(lo, hi, corners[k % 6u]);
+    let local = c.x * f.right.xyz + c.y * f.up.xyz;
+    return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw));
 }
 
-// A camera-facing card through the tree's centre, just large enough to hold its sphere's
-// silhouette (half side r·d/√(d² − r²) at distance d). For distant trees only.
+// A distant billboard: the silhouette card of the view nearest the eye.
 @vertex
 fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let sphere = instance_sphere(inst);
-    let d = length(sphere.xyz);
-    let r = sphere.w;
-    let half = r * d / sqrt(max(d * d - r * r, 1e-6 * d * d));
-    return card_vertex(k, inst, sphere, sphere.xyz / max(d, 1e-3), half);
+    let eye = view_weights(species.counts.x, unrotate_yaw(-sphere.xyz, inst.yaw) / sphere.w);
+    return silhouette_card_vertex(k, inst, sphere, eye.views[nearest_view(eye)], mip_level(sphere.xyz, sphere.w));
 }
 
-// A sun-facing card holding the sphere's silhouette as the sun sees it (orthographic: half
-// side r), for billboards in the shadow map.
+// A billboard's shadow caster: the silhouette card of the view nearest the sun (the view
+// `fs_shadow_card` reads), drawn orthographically along the sun.
 @vertex
 fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let sphere = instance_sphere(inst);
-    return card_vertex(k, inst, sphere, -frame.sun_dir.xyz, sphere.w);
+    let sun = sun_view_weights(inst.yaw);
+    return silhouette_card_vertex(k, inst, sphere, sun.views[nearest_view(sun)], mip_level(sphere.xyz, sphere.w));
 }
 
 // One baked view seen at a local point.
@@ -414,12 +417,16 @@ struct ImpostorOut {
 };
 
 // Dithered crossfade between the near and the far mode: each pixel of a tree in the band is
-// drawn by exactly one of the two, the far one's share growing with distance.
+// drawn by exactly one of the two, the far one's share growing with distance. The tree
+// switches at the far distance (lod.x) or where its sphere shrinks below the screen size
+// (lod.y metres per metre of radius), whichever is nearer; the band is the last fifth (the
+// renderer's `FarSwitch`).
 fn crossfade_discards(in: ProxyOut) -> bool {
     if (ROLE == 0u) {
         return false;
     }
-    let fade = clamp((length(in.centre) - species.lod.x) / max(species.lod.y - species.lod.x, 1e-3), 0.0, 1.0);
+    let switch_m = min(species.lod.x, species.lod.y * in.radius);
+    let fade = clamp((length(in.centre) / switch_m - 0.8) / 0.2, 0.0, 1.0);
     let noise = dither(in.position.xy);
     if (ROLE == 1u) {
         return noise < fade;

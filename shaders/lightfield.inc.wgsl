@@ -13,6 +13,10 @@ struct ViewFrame {
 @group(2) @binding(1) var lf_data: texture_2d_array<f32>;
 @group(2) @binding(2) var lf_sampler: sampler;
 @group(2) @binding(3) var<storage, read> lf_views: array<ViewFrame>;
+// Per view, then per mip level: where the level can read as tree, in the view's plane
+// (bounding radius 1): right from x to y, up from z to w; empty (x > y) for none
+// (`silhouette_extent` in src/lightfield/textures.rs).
+@group(2) @binding(4) var<storage, read> lf_extents: array<vec4<f32>>;
 
 // Keep in sync with `SpeciesUniforms` in src/render/forest.rs.
 struct Species {
@@ -22,7 +26,8 @@ struct Species {
     counts: vec4<u32>,
     // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: unused.
     params: vec4<f32>,
-    // x, y: distances (metres) where the crossfade to the far mode starts and ends;
+    // x: the far distance (metres); y: metres of distance per metre of bounding radius at
+    // which a tree is too small on screen for the near mode (see `crossfade_discards`);
     // z, w: where the scattered forest starts and ends fading out (w = 0: no fade).
     lod: vec4<f32>,
 };

@@ -242,8 +242,17 @@ fn error_vs_time_report_has_its_schema_and_hybrid_between_iterative_and_raycast(
     // since it keeps the iterative answer where all views agree; at 256 px it is above.
     assert!(hy <= it && hy >= 0.9 * rc, "hybrid's error lies between ray casting's and iterative's: {rc} ≤ {hy} ≤ {it}");
     assert_eq!(default_rmse("geometry"), 0.0);
+    // By size on screen: every mode at each of the quick sizes, measured.
+    let by_size = report["by_screen_size"].as_array().unwrap();
+    assert_eq!(by_size.len(), 3 * 5, "{by_size:?}");
+    for size in [24, 48, 96] {
+        let modes: Vec<&str> = by_size.iter().filter(|r| r["size_px"] == size).map(|r| r["mode"].as_str().unwrap()).collect();
+        assert_eq!(modes, ["geometry", "billboard", "iterative", "raycast", "hybrid"], "{size} px");
+    }
+    assert!(by_size.iter().all(|r| r["rmse"].as_f64().unwrap() > 0.0 && r["ms"].as_f64().unwrap() > 0.0), "{by_size:?}");
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("| hybrid (default) |") && md.contains("hybrid / raycast"), "{md}");
+    assert!(md.contains("### By size on screen") && md.contains("| bunny | 48 |"), "{md}");
     let svg = std::fs::read_to_string(out.join("error_vs_time.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("polyline"), "the plot has a Pareto front");
 }

@@ -262,10 +262,15 @@ fn wgsl_view_weights_agree_with_the_cpu() {
 
 /// Renders the fixture with a given far distance for the near/far crossfade.
 fn render_with_far(f: &Fixture, far_distance_m: f64, input: &FrameInput) -> Capture {
+    render_with_switch(f, far_distance_m, 0.0, input)
+}
+
+/// Renders the fixture with a far distance and a screen size for the near/far switch.
+fn render_with_switch(f: &Fixture, far_distance_m: f64, far_below_px: f64, input: &FrameInput) -> Capture {
     let ctx = gpu();
     let mut bench = Bench::new(ctx, SIZE);
     let mut renderer = bench.renderer(&f.scene, std::slice::from_ref(&f.bake));
-    let impostor = sylva::scenario::ImpostorParams { far_distance_m, far_mode: TreeMode::Billboard, ..Default::default() };
+    let impostor = sylva::scenario::ImpostorParams { far_distance_m, far_below_px, far_mode: TreeMode::Billboard, ..Default::default() };
     renderer.set_settings(&ctx.device, RenderDesc { trees: TreeMode::Hybrid, impostor, ..RenderDesc::default() });
     bench.capture(&mut renderer, &f.scene, input, 1)
 }
@@ -304,6 +309,22 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     }
     let total = (from_near + from_far + other) as f64;
     assert!(from_near as f64 > 0.3 * total && from_far as f64 > 0.3 * total, "near {from_near}, far {from_far}, neither {other}");
+}
+
+#[test]
+fn trees_small_on_screen_switch_to_billboards_however_near() {
+    let f = fixture(bunny());
+    let input = view_from(&f.scene, DVec3::new(0.6, -0.8, 0.5));
+    let spans = sylva::report::bench::sphere_span_px(SIZE);
+    let hybrid = render(&f, TreeMode::Hybrid, &input);
+    let far_cards = render_with_far(&f, 1.0, &input);
+    assert!(far_cards.image != hybrid.image, "the far cards differ from the near mode");
+    // The far distance alone would keep the tree near; the size rule switches it when its
+    // sphere is smaller than the threshold, and not when it is larger.
+    let far = 1.0e5;
+    assert!(render_with_switch(&f, far, 0.5 * spans, &input).image == hybrid.image, "larger than the threshold: the near mode");
+    assert!(render_with_switch(&f, far, 1.5 * spans, &input).image == far_cards.image, "smaller than the threshold: the far mode");
+    assert!(render_with_switch(&f, far, 0.0, &input).image == hybrid.image, "0 turns the size rule off");
 }
 
 fn mean_luma(c: &Capture) -> f64 {

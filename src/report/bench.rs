@@ -59,8 +59,23 @@ pub fn view_from(scene: &Scene, direction: DVec3) -> FrameInput {
     let centre = b.center.as_dvec3() * TREE_HEIGHT_M;
     let radius = f64::from(b.radius) * TREE_HEIGHT_M;
     let eye = centre + direction.normalize() * radius * DISTANCE_RADII;
-    let fov = 2.0 * (1.0 / DISTANCE_RADII).asin() * 1.08;
-    FrameInput { camera: CameraPose::looking_at(eye, centre), fov_y_deg: fov.to_degrees(), sim_time_s: 0.0, sun: SUN }
+    FrameInput { camera: CameraPose::looking_at(eye, centre), fov_y_deg: (2.0 * half_fov_y()).to_degrees(), sim_time_s: 0.0, sun: SUN }
+}
+
+/// Half the bench's vertical field of view, radians: the sphere's half angle with a margin.
+fn half_fov_y() -> f64 {
+    (1.0 / DISTANCE_RADII).asin() * 1.08
+}
+
+/// Pixels across the bench tree's bounding sphere in a `side`-pixel image, measured as the
+/// renderer's far switch measures a tree: 2·radius / (distance · pixel angle).
+pub fn sphere_span_px(side: u32) -> f64 {
+    f64::from(side) / (DISTANCE_RADII * half_fov_y().tan())
+}
+
+/// The image side at which the bench tree's sphere spans `span_px` pixels (`sphere_span_px`).
+pub fn side_for_span(span_px: u32) -> u32 {
+    (f64::from(span_px) * DISTANCE_RADII * half_fov_y().tan()).round() as u32
 }
 
 /// Offscreen targets and a timer for bench renders of one size.

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod frames;
 pub mod metrics;
 pub mod plot;
+pub mod screen_size;
 
 use crate::gpu::GpuContext;
 use crate::lightfield::{cook, BakeSettings, ViewLayout};
@@ -101,6 +102,8 @@ pub struct Report {
     pub directions: Vec<Direction>,
     /// Rows, species by species.
     pub rows: Vec<Row>,
+    /// Each mode's default setting by the tree's size on screen (`screen_size`).
+    pub by_screen_size: Vec<screen_size::SizeRow>,
 }
 
 fn setting(mode: TreeMode, params: ImpostorParams, bake: BakeSettings, default: bool) -> (TreeMode, ImpostorParams, BakeSettings, bool) {
@@ -110,7 +113,8 @@ fn setting(mode: TreeMode, params: ImpostorParams, bake: BakeSettings, default: 
 /// Every setting measured: each mode's default, then sweeps of one parameter at a time.
 /// `max_layers`: the adapter's texture array limit; view counts above it are not measured.
 fn settings(base: BakeSettings, quick: bool, max_layers: u32) -> Vec<(TreeMode, ImpostorParams, BakeSettings, bool)> {
-    let p = ImpostorParams::default();
+    // Each mode measured alone, at whatever size the bench draws it.
+    let p = ImpostorParams { far_below_px: 0.0, ..ImpostorParams::default() };
     let mut out = vec![
         setting(TreeMode::Geometry, p, base, true),
         setting(TreeMode::Billboard, p, base, true),
@@ -252,7 +256,8 @@ pub fn error_vs_time(ctx: &GpuContext, scene: &Scene, options: ReportOptions, ca
         }
     }
     mark_pareto(&mut rows);
-    Report { adapter: ctx.info.clone(), scenario: scene.name.clone(), size: options.size, directions: dirs.into_iter().map(|d| d.0).collect(), rows }
+    let by_screen_size = screen_size::error_vs_screen_size(ctx, scene, options, cache_dir);
+    Report { adapter: ctx.info.clone(), scenario: scene.name.clone(), size: options.size, directions: dirs.into_iter().map(|d| d.0).collect(), rows, by_screen_size }
 }
 
 /// Marks, per species, the impostor rows no faster row beats on error.
@@ -322,6 +327,9 @@ impl Report {
                     g.ms / h.ms
                 );
             }
+        }
+        if !self.by_screen_size.is_empty() {
+            out += &format!("\n### By size on screen\n\n{}", screen_size::markdown(&self.by_screen_size));
         }
         out
     }

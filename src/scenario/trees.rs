@@ -271,6 +271,16 @@ pub struct ImpostorParams {
     /// Default: 300.
     #[serde(default = "default_far_distance_m", deserialize_with = "check::far_distance_m")]
     pub far_distance_m: f64,
+    /// Trees whose bounding sphere spans fewer pixels than this across the screen are drawn
+    /// in `far_mode` too, however near: the far mode takes over at whichever comes first, this
+    /// size or `far_distance_m`, with the same crossfade over its last fifth (in distance). The
+    /// switch therefore moves out with the image's resolution and in with a wider field of
+    /// view. `report error-vs-time` measures each mode's error by screen size (its "by size on
+    /// screen" table) to choose it: at 24 px the billboard's error meets the hybrid's on the
+    /// procedural oak (46.9 and 46.8 levels), at 48 px it is 14 % above. In [0, 4096]; 0 turns
+    /// it off. Default: 24.
+    #[serde(default = "default_far_below_px", deserialize_with = "check::far_below_px")]
+    pub far_below_px: f64,
     /// The cheaper impostor mode for distant trees. Geometry, or the main mode itself, turns
     /// the switch off; it never applies when the main mode is Geometry. Default: Billboard.
     #[serde(default = "default_far_mode")]
@@ -279,6 +289,9 @@ pub struct ImpostorParams {
 
 fn default_far_distance_m() -> f64 {
     300.0
+}
+fn default_far_below_px() -> f64 {
+    24.0
 }
 fn default_far_mode() -> TreeMode {
     TreeMode::Billboard
@@ -305,6 +318,7 @@ impl Default for ImpostorParams {
             ray_steps: 32,
             hybrid_threshold: 0.05,
             far_distance_m: default_far_distance_m(),
+            far_below_px: default_far_below_px(),
             far_mode: default_far_mode(),
         }
     }

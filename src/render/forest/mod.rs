@@ -2,8 +2,11 @@
 //! as a light field impostor reconstructed per pixel (billboard, iterative, raycast, hybrid).
 //! Pipelines are made on demand, one per mode, looked up by mode.
 
+mod far_switch;
 mod pipelines;
 
+pub use far_switch::FarSwitch;
+use far_switch::FADE_FROM;
 use super::shaders::ShaderSet;
 use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
 use crate::lightfield::{textures, LightFieldBake, LightFieldTextures};
@@ -251,8 +254,7 @@ impl ForestPass {
         forest_fade: (f64, f64),
     ) -> u64 {
         let eye = input.camera.position;
-        // The crossfade band: the near mode fades out and the far mode in over its last fifth.
-        let (fade_start, fade_end) = (0.8 * params.far_distance_m, params.far_distance_m);
+        let switch = FarSwitch::new(params, pixel_angle);
         let lod_on = self.pipelines.contains_key(&(self.far_mode, Role::Far)) && self.far_mode != self.mode;
         let mut near_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
         // With their distances: the far mode keeps early depth testing, so it draws front to back.
@@ -268,11 +270,12 @@ impl ForestPass {
             let instance = TreeInstance::of(t, eye);
             let distance = centre.length();
             let crossfades = lod_on && self.species[t.species].lightfield.is_some();
+            let switch_m = switch.distance_m(radius);
             drawn += 1;
-            if !crossfades || distance < fade_end {
+            if !crossfades || distance < switch_m {
                 near_lists[t.species].push(instance);
             }
-            if crossfades && distance > fade_start {
+            if crossfades && distance > FADE_FROM * switch_m {
                 far_lists[t.species].push((distance, instance));
             }
         }
@@ -288,7 +291,7 @@ impl ForestPass {
                     sphere: [b.center.x, b.center.y, b.center.z, b.radius],
                     counts: [bake.settings.layout.n, params.max_iterations, params.ray_steps, bake.settings.resolution],
                     params: [params.tolerance as f32, params.hybrid_threshold as f32, pixel_angle as f32, 0.0],
-                    lod: [fade_start as f32, fade_end as f32, forest_fade.0 as f32, forest_fade.1 as f32],
+                    lod: [switch.far_distance_m as f32, switch.metres_per_radius as f32, forest_fade.0 as f32, forest_fade.1 as f32],
                 };
                 queue.write_buffer(&s.uniforms, 0, bytemuck::bytes_of(&u));
             }
