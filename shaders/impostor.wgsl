@@ -64,8 +64,18 @@ fn instance_sphere(inst: InstanceIn) -> vec4<f32> {
     return vec4<f32>(centre, species.sphere.w * inst.height);
 }
 
+// The three baked views around the direction from the instance's sphere to the eye.
+fn eye_view_weights(inst: InstanceIn, sphere: vec4<f32>) -> ViewWeights {
+    return view_weights(species.counts.x, unrotate_yaw(-sphere.xyz, inst.yaw) / sphere.w);
+}
+
 // The proxy vertex at camera-relative `rel` of the instance with bounding sphere `sphere`.
 fn proxy_vertex(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>) -> ProxyOut {
+    return proxy_vertex_seeing(inst, sphere, rel, eye_view_weights(inst, sphere), sun_view_weights(inst.yaw));
+}
+
+// The same, with the views around the eye and the sun already found.
+fn proxy_vertex_seeing(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>, eye: ViewWeights, sun: ViewWeights) -> ProxyOut {
     var out: ProxyOut;
     out.position = frame.view_proj * vec4<f32>(rel, 1.0);
     out.rel_pos = rel;
@@ -74,10 +84,8 @@ fn proxy_vertex(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>) -> ProxyOut
     out.yaw = inst.yaw;
     out.lod = mip_level(sphere.xyz, sphere.w);
     out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
-    let eye = view_weights(species.counts.x, unrotate_yaw(-sphere.xyz, inst.yaw) / sphere.w);
     out.eye_views = eye.views;
     out.eye_weights = eye.weights;
-    let sun = sun_view_weights(inst.yaw);
     out.sun_views = sun.views;
     out.sun_weights = sun.weights;
     return out;
@@ -93,7 +101,7 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
 // view's plane through the sphere's centre: the plane the billboard mode samples, so every ray
 // through the card meets the view where the fragment shader reads it. Trilinear filtering
 // mixes levels floor(lod) and the next, so the card spans both levels' extents.
-fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) -> ProxyOut {
+fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, eye: ViewWeights, sun: ViewWeights, v: u32, lod: f32) -> ProxyOut {
     let f = lf_views[v];
     let levels = countTrailingZeros(species.counts.w) + 1u;
     let fine = min(u32(lod), levels - 1u);
@@ -105,15 +113,15 @@ fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, l
     var corners = array<vec2<f32>, 6>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
     let c = mix(lo, hi, corners[k % 6u]);
     let local = c.x * f.right.xyz + c.y * f.up.xyz;
-    return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw));
+    return proxy_vertex_seeing(inst, sphere, sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw), eye, sun);
 }
 
 // A distant billboard: the silhouette card of the view nearest the eye.
 @vertex
 fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let sphere = instance_sphere(inst);
-    let eye = view_weights(species.counts.x, unrotate_yaw(-sphere.xyz, inst.yaw) / sphere.w);
-    return silhouette_card_vertex(k, inst, sphere, eye.views[nearest_view(eye)], mip_level(sphere.xyz, sphere.w));
+    let eye = eye_view_weights(inst, sphere);
+    return silhouette_card_vertex(k, inst, sphere, eye, sun_view_weights(inst.yaw), eye.views[nearest_view(eye)], mip_level(sphere.xyz, sphere.w));
 }
 
 // A billboard's shadow caster: the silhouette card of the view nearest the sun (the view
@@ -122,7 +130,8 @@ fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
 fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let sphere = instance_sphere(inst);
     let sun = sun_view_weights(inst.yaw);
-    return silhouette_card_vertex(k, inst, sphere, sun.views[nearest_view(sun)], mip_level(sphere.xyz, sphere.w));
+    // fs_shadow_card reads only the sun's views: the eye's are not looked up.
+    return silhouette_card_vertex(k, inst, sphere, sun, sun, sun.views[nearest_view(sun)], mip_level(sphere.xyz, sphere.w));
 }
 
 // One baked view seen at a local point.

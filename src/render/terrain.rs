@@ -286,8 +286,10 @@ impl TerrainPass {
                     }),
                 ],
             },
-            // No culling: skirts are seen from either side.
-            primitive: wgpu::PrimitiveState::default(),
+            // The colour pass culls back faces: the far sides of hills, hidden behind their near
+            // sides, and skirts seen from inside their chunk (every template triangle faces
+            // outwards, `ChunkLayout::template`). The shadow pass keeps both.
+            primitive: wgpu::PrimitiveState { cull_mode: format.is_some().then_some(wgpu::Face::Back), ..Default::default() },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: if format.is_some() { DEPTH_FORMAT } else { super::shadow::SHADOW_FORMAT },
                 depth_write_enabled: Some(true),

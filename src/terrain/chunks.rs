@@ -137,7 +137,12 @@ impl ChunkLayout {
             (0..=n).map(|j| grid(0, j)).collect(),
             (0..=n).map(|j| grid(n, j)).collect(),
         ];
-        for edge in edges {
+        // Every triangle is counter-clockwise seen from outside the chunk: the grid from above,
+        // each skirt from beyond its edge (the side from which a crack shows it), so the
+        // terrain can cull back faces. Walked eastwards or northwards, the north and west skirts
+        // wind (top0, top1, bot1) that way, the south and east ones the other way.
+        for (k, edge) in edges.into_iter().enumerate() {
+            let outward_reversed = k == 0 || k == 3;
             let base = vertices.len() as u32;
             for &v in &edge {
                 let [i, j, _] = vertices[v as usize];
@@ -146,7 +151,11 @@ impl ChunkLayout {
             for k in 0..n {
                 let (top0, top1) = (edge[k as usize], edge[k as usize + 1]);
                 let (bot0, bot1) = (base + k, base + k + 1);
-                indices.extend_from_slice(&[top0, top1, bot1, top0, bot1, bot0]);
+                if outward_reversed {
+                    indices.extend_from_slice(&[top0, bot1, top1, top0, bot0, bot1]);
+                } else {
+                    indices.extend_from_slice(&[top0, top1, bot1, top0, bot1, bot0]);
+                }
             }
         }
         (vertices, indices)
@@ -211,6 +220,27 @@ mod tests {
             assert_eq!(v.len() as u32, (n + 1) * (n + 1) + 4 * (n + 1));
             assert_eq!(i.len() as u32, 6 * n * n + 4 * 6 * n);
             assert!(i.iter().all(|&k| (k as usize) < v.len()));
+        }
+    }
+
+    #[test]
+    fn every_template_triangle_faces_up_or_out_of_its_chunk() {
+        let layout = ChunkLayout::new(&flat(33, 33, 1.0), 32);
+        for lod in 0..layout.lod_count() {
+            let (v, i) = layout.template(lod);
+            // Skirt vertices hang one unit below their edge vertex.
+            let at = |k: u32| {
+                let [x, y, skirt] = v[k as usize];
+                DVec3::new(f64::from(x), f64::from(y), -f64::from(skirt))
+            };
+            let centre = DVec3::new(16.0, 16.0, 0.0);
+            for t in i.chunks_exact(3) {
+                let (a, b, c) = (at(t[0]), at(t[1]), at(t[2]));
+                let normal = (b - a).cross(c - a);
+                let mid = (a + b + c) / 3.0;
+                let outward = if normal.z.abs() > 1e-9 { DVec3::Z } else { (mid - centre).with_z(0.0) };
+                assert!(normal.dot(outward) > 0.0, "lod {lod}: triangle {t:?} faces inwards or down");
+            }
         }
     }
 
