@@ -133,7 +133,8 @@ pub struct Renderer {
     /// What each cascade's two layers hold.
     shadow_cache: [shadow_cache::CascadeCache; shadow::CASCADES],
     /// The world point this frame's maps are centred on (the ground under the camera).
-    shadow_centre: glam::DVec3,
+    /// The ground under the camera of the last frame drawn (None after the maps were dropped).
+    shadow_centre: Option<glam::DVec3>,
     /// Whether this frame samples each cascade (the near one only when the camera sees
     /// ground inside it).
     cascades_used: [bool; shadow::CASCADES],
@@ -241,7 +242,7 @@ impl Renderer {
             shadow_frame_bind_groups,
             shadow_cache: Default::default(),
             cascades_used: [false; shadow::CASCADES],
-            shadow_centre: glam::DVec3::ZERO,
+            shadow_centre: None,
             sky,
             terrain,
             forest,
@@ -287,6 +288,7 @@ impl Renderer {
     /// changes what casts: the scene, its shaders, the tree mode or the settings).
     pub fn invalidate_shadows(&mut self) {
         self.shadow_cache.iter_mut().for_each(shadow_cache::CascadeCache::invalidate);
+        self.shadow_centre = None;
     }
 
     /// The passes this renderer records, and what it left out.
@@ -405,13 +407,17 @@ impl Renderer {
         // meets far away, and none of the ground around it.
         let camera = input.camera.position;
         let nadir = glam::DVec3::new(camera.x, camera.y, scene.terrain.heightmap.height_at(camera.truncate()));
-        self.shadow_centre = nadir;
+        // How far the ground under the camera moved since the last frame: refreshes are drawn
+        // for where it will be when they end.
+        let per_frame = self.shadow_centre.map_or(glam::DVec3::ZERO, |last| nadir - last);
+        self.shadow_centre = Some(nadir);
         let mut jobs = [None, None];
         for (k, extent) in extents.into_iter().enumerate() {
             let wanted = shadow_cache::CascadeKey::wanted(nadir, sun, extent, depth);
             self.cascades_used[k] = k + 1 == shadow::CASCADES || sees_ground_inside(scene, input, size, self.settings.draw_distance_m, &wanted);
             if self.cascades_used[k] {
-                jobs[k] = self.shadow_cache[k].advance(&wanted, shadow::REFRESH_BANDS[k]);
+                let bands = wanted.refresh_bands(per_frame, shadow::REFRESH_BANDS[k]);
+                jobs[k] = self.shadow_cache[k].advance(&wanted, &wanted.ahead(per_frame, bands), bands);
             }
         }
         jobs
@@ -463,7 +469,7 @@ impl Renderer {
             let outer = shadow_cache::held_half_side();
             let region = |k: usize| {
                 self.shadow_cache[k].front().map_or([0.0; 4], |(_, key)| {
-                    let centre = key.view_proj(input.camera.position).project_point3(self.shadow_centre - input.camera.position);
+                    let centre = key.view_proj(input.camera.position).project_point3(self.shadow_centre.unwrap_or(input.camera.position) - input.camera.position);
                     [centre.x as f32, centre.y as f32, (outer - 0.1) as f32, outer as f32]
                 })
             };

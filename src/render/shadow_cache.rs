@@ -21,6 +21,10 @@ const TALLEST_CASTER_M: f64 = 40.0;
 /// is drawn; beyond that it is redrawn at once.
 const LAG_STEPS: f64 = 2.0;
 const LAG_TOLERANCES: f64 = 4.0;
+/// How far ahead of the camera (in steps) a successor may be drawn: where the camera will be
+/// when the refresh ends, but no farther than a map that still covers the frame (its anchor
+/// rounds to within `LAG_STEPS`).
+const LEAD_STEPS: f64 = LAG_STEPS - 0.5;
 
 /// The square around a map's centre point (the one it was wanted for, not its anchor) that any
 /// map of that frame holds, kept or fresh, as a half side in the map's clip units: the map less
@@ -117,6 +121,23 @@ impl CascadeKey {
         self.extent_m == other.extent_m && self.depth_m == other.depth_m
     }
 
+    /// The key wanted where a camera moving `per_frame` (metres a frame) will be `frames`
+    /// frames on, at most `LEAD_STEPS` steps ahead.
+    pub fn ahead(&self, per_frame: DVec3, frames: u32) -> CascadeKey {
+        let lead = per_frame * f64::from(frames);
+        let most = LEAD_STEPS * self.step_m();
+        let lead = if lead.length() > most { lead * (most / lead.length()) } else { lead };
+        CascadeKey::wanted(self.seen_from + lead, self.sun, self.extent_m, self.depth_m)
+    }
+
+    /// The bands (at most `most`) to spread a refresh over for a camera moving `per_frame`
+    /// metres a frame: few enough that the camera moves no more than `ahead` can lead it by
+    /// while the refresh is drawn, so that refreshes keep up with it.
+    pub fn refresh_bands(&self, per_frame: DVec3, most: u32) -> u32 {
+        let frames = LEAD_STEPS * self.step_m() / per_frame.length().max(1e-9);
+        (frames.floor().min(f64::from(most)) as u32).max(1)
+    }
+
     /// Whether a map drawn for `self` is the one a frame wanting `wanted` would draw. The
     /// camera is snapped in this map's own frame: a sun that turns within the tolerance must
     /// not move the anchor by rounding.
@@ -127,13 +148,13 @@ impl CascadeKey {
     /// Whether a map drawn for `self` may still be sampled by a frame wanting `wanted` while
     /// its successor is drawn: a step or two behind the camera and a little behind the sun.
     pub fn covers(&self, wanted: &CascadeKey) -> bool {
-        // Across the sun the map's coverage lags; along it only the depth range's margin does,
-        // which holds a step of it.
+        // Across the sun the map's coverage lags, per axis of its square as `held_half_side`
+        // allows for; along it only the depth range's margin does, which holds a step of it.
         let lag = self.anchor_for(wanted.seen_from) - self.anchor;
         let basis = view_basis(self.sun);
-        let across = lag.dot(basis.right).hypot(lag.dot(basis.up)) / self.step_m();
+        let across = lag.dot(basis.right).abs().max(lag.dot(basis.up).abs()) / self.step_m();
         let along = lag.dot(basis.back).abs() / self.depth_step_m();
-        self.same_frame(wanted) && across <= LAG_STEPS && along <= 1.0 + 1e-9 && self.sun.angle_between(wanted.sun) <= LAG_TOLERANCES * self.sun_tolerance()
+        self.same_frame(wanted) && across <= LAG_STEPS + 1e-9 && along <= 1.0 + 1e-9 && self.sun.angle_between(wanted.sun) <= LAG_TOLERANCES * self.sun_tolerance()
     }
 }
 
@@ -170,8 +191,8 @@ impl ShadowJob {
 pub struct CascadeCache {
     /// Which layer of the pair is sampled, and what it holds.
     front: Option<(u32, CascadeKey)>,
-    /// The successor being drawn into the other layer, and its next band.
-    pending: Option<(CascadeKey, u32)>,
+    /// The successor being drawn into the other layer, its next band and its bands in all.
+    pending: Option<(CascadeKey, u32, u32)>,
 }
 
 impl CascadeCache {
@@ -187,28 +208,33 @@ impl CascadeCache {
 
     /// Decides this frame's drawing for a frame wanting `wanted`, with refreshes spread over
     /// `bands` frames; the returned layer is of the pair (0 or 1). After it, [`front`] is the
-    /// map to sample this frame (a refresh's last band swaps it in at once).
-    pub fn advance(&mut self, wanted: &CascadeKey, bands: u32) -> Option<ShadowJob> {
+    /// map to sample this frame (a refresh's last band swaps it in at once). `lead` is the
+    /// key wanted where the camera will be when a refresh begun now ends (`CascadeKey::ahead`;
+    /// `wanted` itself for a camera at rest): a successor is begun as soon as the map would
+    /// not serve there, and drawn for there, so that a moving camera finds it ready instead of
+    /// outrunning the old map.
+    pub fn advance(&mut self, wanted: &CascadeKey, lead: &CascadeKey, bands: u32) -> Option<ShadowJob> {
         let bands = bands.max(1);
         match self.front {
-            Some((_, key)) if key.serves(wanted) => {
+            Some((_, key)) if key.serves(wanted) && key.serves(lead) => {
                 self.pending = None;
                 None
             }
             Some((layer, key)) if key.covers(wanted) => {
                 let back = 1 - layer;
-                let (target, band) = match self.pending.take() {
+                let (target, band, of) = match self.pending.take() {
                     // Finish a refresh while its map would still do, so a camera that keeps
-                    // moving still gets new maps.
-                    Some((pending, band)) if pending.covers(wanted) => (pending, band),
-                    _ => (*wanted, 0),
+                    // moving still gets new maps; in the bands it was begun with.
+                    Some((pending, band, of)) if pending.covers(wanted) => (pending, band, of),
+                    _ if lead.covers(wanted) => (*lead, 0, bands),
+                    _ => (*wanted, 0, bands),
                 };
-                if band + 1 == bands {
+                if band + 1 == of {
                     self.front = Some((back, target));
                 } else {
-                    self.pending = Some((target, band + 1));
+                    self.pending = Some((target, band + 1, of));
                 }
-                Some(ShadowJob { layer: back, key: target, bands: band..band + 1, of: bands })
+                Some(ShadowJob { layer: back, key: target, bands: band..band + 1, of })
             }
             _ => {
                 let layer = self.front.map_or(0, |(l, _)| 1 - l);
@@ -232,10 +258,10 @@ mod tests {
     fn a_camera_that_stays_draws_its_map_once() {
         let mut c = CascadeCache::default();
         let key = CascadeKey::wanted(DVec3::new(1.0e4, 2.0e4, 900.0), sun(40.0, 200.0), 2400.0, 4400.0);
-        let first = c.advance(&key, 8).unwrap();
+        let first = c.advance(&key, &key, 8).unwrap();
         assert_eq!(first.bands, 0..8, "nothing to sample yet: the whole map at once");
         for _ in 0..100 {
-            assert!(c.advance(&key, 8).is_none());
+            assert!(c.advance(&key, &key, 8).is_none());
         }
         assert_eq!(c.front(), Some((first.layer, key)));
     }
@@ -245,32 +271,66 @@ mod tests {
         let mut c = CascadeCache::default();
         let s = sun(40.0, 200.0);
         let at = |x: f64| CascadeKey::wanted(DVec3::new(x, 0.0, 900.0), s, 2400.0, 4400.0);
-        let old = c.advance(&at(0.0), 8).unwrap();
+        let old = c.advance(&at(0.0), &at(0.0), 8).unwrap();
         // 150 m steps: 10 m does not move the map, 250 m does.
-        assert!(c.advance(&at(10.0), 8).is_none());
+        assert!(c.advance(&at(10.0), &at(10.0), 8).is_none());
         let moved = at(250.0);
         assert_ne!(moved.anchor, at(0.0).anchor);
         for band in 0..8 {
-            let job = c.advance(&moved, 8).unwrap();
+            let job = c.advance(&moved, &moved, 8).unwrap();
             assert_eq!((job.layer, job.bands.clone()), (1 - old.layer, band..band + 1));
             let expect = if band < 7 { old.layer } else { 1 - old.layer };
             assert_eq!(c.front().unwrap().0, expect, "band {band}");
         }
         assert_eq!(c.front(), Some((1 - old.layer, moved)));
-        assert!(c.advance(&moved, 8).is_none());
+        assert!(c.advance(&moved, &moved, 8).is_none());
+    }
+
+    #[test]
+    fn a_camera_moving_fast_finds_each_successor_ready_and_never_redraws_at_once() {
+        // 600 m maps (37.5 m steps) refreshed over 8 frames, with the camera flying 8.8 m a
+        // frame (528 m/s): 70 m a refresh, more than a map's lag allows without looking ahead.
+        let s = sun(40.0, 200.0);
+        let per_frame = DVec3::new(6.0, -6.4, 0.0);
+        let at = |k: u32| CascadeKey::wanted(DVec3::new(0.0, 0.0, 900.0) + per_frame * f64::from(k), s, 600.0, 4400.0);
+        let run = |lead: bool| {
+            let mut c = CascadeCache::default();
+            let mut whole = 0;
+            for k in 0..400 {
+                let wanted = at(k);
+                // 56.25 m of lead at most: 6 bands of 8.8 m.
+                let bands = if lead { wanted.refresh_bands(per_frame, 8) } else { 8 };
+                assert_eq!(bands, if lead { 6 } else { 8 });
+                let ahead = if lead { wanted.ahead(per_frame, bands) } else { wanted };
+                if let Some(job) = c.advance(&wanted, &ahead, bands) {
+                    whole += usize::from(job.bands.len() > 1);
+                }
+                let (_, front) = c.front().unwrap();
+                assert!(front.covers(&wanted), "frame {k}: the map sampled covers the frame");
+            }
+            whole
+        };
+        assert!(run(false) > 10, "without the lead the camera outruns its maps");
+        assert_eq!(run(true), 1, "with it only the first frame draws a whole map");
+        // The lead stops where a map still covers the frame.
+        let far = at(0).ahead(per_frame * 100.0, 8);
+        assert!(far.covers(&at(0)) && (far.seen_from - at(0).seen_from).length() <= 1.5 * 37.5 + 1e-9);
+        assert_eq!(at(0).ahead(DVec3::ZERO, 8), at(0));
+        assert_eq!(at(0).refresh_bands(DVec3::ZERO, 8), 8, "a camera at rest: the most bands");
+        assert_eq!(at(0).refresh_bands(per_frame * 100.0, 8), 1);
     }
 
     #[test]
     fn a_jump_or_a_new_sun_redraws_at_once_and_small_sun_moves_wait() {
         let mut c = CascadeCache::default();
         let key = |e: f64, x: f64| CascadeKey::wanted(DVec3::new(x, 0.0, 900.0), sun(e, 200.0), 300.0, 4400.0);
-        c.advance(&key(40.0, 0.0), 4);
-        assert!(c.advance(&key(40.0001, 0.0), 4).is_none(), "a ten-thousandth of a degree moves no shadow");
-        assert_eq!(c.advance(&key(40.0, 5_000.0), 4).unwrap().bands, 0..4, "far from the old map");
-        assert_eq!(c.advance(&key(45.0, 5_000.0), 4).unwrap().bands, 0..4, "the sun jumped");
+        c.advance(&key(40.0, 0.0), &key(40.0, 0.0), 4);
+        assert!(c.advance(&key(40.0001, 0.0), &key(40.0001, 0.0), 4).is_none(), "a ten-thousandth of a degree moves no shadow");
+        assert_eq!(c.advance(&key(40.0, 5_000.0), &key(40.0, 5_000.0), 4).unwrap().bands, 0..4, "far from the old map");
+        assert_eq!(c.advance(&key(45.0, 5_000.0), &key(45.0, 5_000.0), 4).unwrap().bands, 0..4, "the sun jumped");
         // A small turn past the tolerance is a refresh in bands.
         let tol = key(45.0, 5_000.0).sun_tolerance().to_degrees();
-        assert_eq!(c.advance(&key(45.0 + 1.5 * tol, 5_000.0), 4).unwrap().bands, 0..1);
+        assert_eq!(c.advance(&key(45.0 + 1.5 * tol, 5_000.0), &key(45.0 + 1.5 * tol, 5_000.0), 4).unwrap().bands, 0..1);
     }
 
     #[test]
