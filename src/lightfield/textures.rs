@@ -290,7 +290,7 @@ mod tests {
         // right from -0.5 (the left edge of column 1) to 0.5, up from 0.0 (the bottom of row 1)
         // to 1.0, each grown by half a texel (0.25), and clamped to the square.
         let mut color = vec![0u8; 4 * 16];
-        color[4 * 1 + 3] = 255;
+        color[4 + 3] = 255;
         color[4 * (4 + 2) + 3] = LOWEST_ALPHA_CUT;
         assert_eq!(silhouette_extent(&color, 4), [-0.75, 0.75, -0.25, 1.0]);
         // Colour without coverage counts for nothing; a fully covered view spans the square.
