@@ -132,8 +132,8 @@ pub struct Renderer {
     shadow_frame_bind_groups: [wgpu::BindGroup; shadow::CASCADES],
     /// What each cascade's two layers hold.
     shadow_cache: [shadow_cache::CascadeCache; shadow::CASCADES],
-    /// The world point this frame's maps are centred on (the ground under the camera).
-    /// The ground under the camera of the last frame drawn (None after the maps were dropped).
+    /// The world point the last frame's maps were centred on, the ground under its camera
+    /// (None before the first frame and after the maps were dropped).
     shadow_centre: Option<glam::DVec3>,
     /// Whether this frame samples each cascade (the near one only when the camera sees
     /// ground inside it).
@@ -347,10 +347,12 @@ impl Renderer {
             let mut pass = ProbedPass::begin(encoder, desc, probe);
             let [x, y, w, h] = job.scissor();
             pass.set_scissor_rect(x, y, w, h);
-            self.terrain.draw_shadow(&mut pass, k, &self.shadow_frame_bind_groups[k]);
+            // The trees first, nearest the sun first, then the ground below them: each pixel
+            // hidden by a nearer caster fails the early depth test (the cards only discard).
             if let Some(forest) = &self.forest {
                 forest.draw_shadow(&mut pass, k, &self.shadow_frame_bind_groups[k]);
             }
+            self.terrain.draw_shadow(&mut pass, k, &self.shadow_frame_bind_groups[k]);
             passes.push((name, pass.finish()));
         }
         let probe = timer.as_deref_mut().map(|t| t.pass("sky"));

@@ -362,7 +362,8 @@ impl ForestPass {
         let eye = input.camera.position;
         // Clip space is two units across the map's `extent_m`.
         let to_clip = 2.0 / extent_m;
-        let mut lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
+        // With their depths from the sun: casters are drawn nearest the sun first.
+        let mut lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
         for t in trees {
             let (centre, radius) = self.bounding_sphere(t, eye);
             let p = sun_view_proj.project_point3(centre);
@@ -370,10 +371,12 @@ impl ForestPass {
             if p.x.abs() > 1.0 + r || p.y < clip_y.0 - r || p.y > clip_y.1 + r {
                 continue;
             }
-            lists[t.species].push(TreeInstance::of(t, eye));
+            lists[t.species].push((p.z, TreeInstance::of(t, eye)));
         }
-        for (s, trees) in self.species.iter_mut().zip(&lists) {
-            s.casters[cascade].upload(device, queue, trees);
+        for (s, list) in self.species.iter_mut().zip(&mut lists) {
+            list.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+            let trees: Vec<TreeInstance> = list.iter().map(|(_, t)| *t).collect();
+            s.casters[cascade].upload(device, queue, &trees);
         }
     }
 
