@@ -30,6 +30,11 @@ pub const INCONCLUSIVE_EXIT: u8 = 5;
 pub const COUNTER_TOLERANCE: f64 = 0.01;
 /// Fewest paired frames a time verdict is given on.
 pub const MIN_PAIRED_FRAMES: usize = 10;
+/// A pass that only some frames run is judged by its mean per frame, which a handful of
+/// frames carry, so a stall in one of them moves it far: its change is judged only when it
+/// moves the frame's mean by at least this share. It is the frame's own run-to-run noise (the
+/// largest A/A change measured on the CI segment was 2.3 %).
+pub const AMORTISED_FRAME_FLOOR: f64 = 0.025;
 
 /// How to judge.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -392,13 +397,19 @@ fn amortised_row(name: &str, pairs: &[(&super::BenchFrame, &super::BenchFrame)],
     let frames = paired.len();
     let (m, lo, hi) = stats::bootstrap_ratio_of_sums(&paired, stats::block_length(frames), opts.resamples, opts.confidence, seed(name));
     let mean = |v: &mut dyn Iterator<Item = f64>| v.sum::<f64>() / frames.max(1) as f64;
-    let (verdict, why) = judge(m, lo, hi, frames, calibration, opts);
+    let (mut verdict, mut why) = judge(m, lo, hi, frames, calibration, opts);
+    let (base_cu, new_cu) = (mean(&mut paired.iter().map(|p| p.0)), mean(&mut paired.iter().map(|p| p.1)));
+    let frame_cu = mean(&mut pairs.iter().map(|(b, _)| b.normalised.get("frame").copied().unwrap_or(0.0)));
+    if !calibration.too_noisy && verdict != Verdict::Same && (new_cu - base_cu).abs() < AMORTISED_FRAME_FLOOR * frame_cu {
+        verdict = Verdict::Same;
+        why = format!("moves the frame's mean by under {:.1} %", 100.0 * AMORTISED_FRAME_FLOOR);
+    }
     TimeRow {
         name: name.to_owned(),
         frames,
         amortised: true,
-        base_cu: mean(&mut paired.iter().map(|p| p.0)),
-        new_cu: mean(&mut paired.iter().map(|p| p.1)),
+        base_cu,
+        new_cu,
         base_ms: mean(&mut pairs.iter().map(|(b, _)| ms(b))),
         new_ms: mean(&mut pairs.iter().map(|(_, n)| ms(n))),
         change: m.exp_m1(),

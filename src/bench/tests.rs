@@ -252,19 +252,27 @@ fn with_refreshes(mut r: BenchReport, seed: u64, cost: f64) -> BenchReport {
 #[test]
 fn a_pass_only_some_frames_run_is_judged_by_its_mean_per_frame() {
     let opts = CompareOptions::default();
-    let base = with_refreshes(run(1, 0.2, 1.0, 1.0, 0.01), 1, 4.0);
-    let same = compare(&with_refreshes(run(2, 0.2, 1.0, 1.0, 0.01), 2, 4.0), &base, &opts).unwrap();
+    let base = with_refreshes(run(1, 0.2, 1.0, 1.0, 0.01), 1, 12.0);
+    let same = compare(&with_refreshes(run(2, 0.2, 1.0, 1.0, 0.01), 2, 12.0), &base, &opts).unwrap();
     let shadow = row(&same, "shadow");
     assert!(shadow.amortised && shadow.frames == 120, "{shadow:?}");
-    // 15 of 120 frames pay 4 cu: 0.5 cu a frame.
-    assert!((shadow.base_cu - 0.5).abs() < 0.05, "{shadow:?}");
+    // 15 of 120 frames pay 12 cu: 1.5 cu a frame, against a frame of about 11 cu.
+    assert!((shadow.base_cu - 1.5).abs() < 0.15, "{shadow:?}");
     assert_eq!(shadow.verdict, Verdict::Same, "{}", same.text());
     assert!(same.text().contains("shadow (mean)"), "{}", same.text());
-    let slower = compare(&with_refreshes(run(2, 0.2, 1.0, 1.0, 0.01), 2, 6.0), &base, &opts).unwrap();
+    let slower = compare(&with_refreshes(run(2, 0.2, 1.0, 1.0, 0.01), 2, 18.0), &base, &opts).unwrap();
     let shadow = row(&slower, "shadow");
     assert_eq!(shadow.verdict, Verdict::Slower, "{}", slower.text());
     // +50 % in cost, give or take the ±10 % noise of 15 refreshes a run.
     assert!((shadow.change - 0.5).abs() < 0.15, "{shadow:?}");
+    // A small pass whose mean moves the frame's by under 2.5 % is the same however large its
+    // own change: a few costly frames carry such a mean.
+    let small = with_refreshes(run(1, 0.2, 1.0, 1.0, 0.01), 1, 0.2);
+    let stalled = compare(&with_refreshes(run(2, 0.2, 1.0, 1.0, 0.01), 2, 0.4), &small, &opts).unwrap();
+    let shadow = row(&stalled, "shadow");
+    assert!(shadow.change > 0.5, "{shadow:?}");
+    assert_eq!(shadow.verdict, Verdict::Same, "{}", stalled.text());
+    assert!(shadow.why.contains("under 2.5 %"), "{shadow:?}");
     // A pass the new run no longer draws at all is faster, not missing.
     let gone = compare(&run(2, 0.2, 1.0, 1.0, 0.01), &base, &opts).unwrap();
     assert!(gone.rows.iter().all(|r| r.name != "shadow") || row(&gone, "shadow").verdict != Verdict::Slower, "{}", gone.text());
