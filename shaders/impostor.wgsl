@@ -540,9 +540,9 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     return out;
 }
 
-// A distant billboard on its camera-facing card. It writes no depth of its own: the card's
-// stands (it passes through the centre, as the billboard's plane does), and so the depth test
-// runs before the shader and trees hidden behind nearer ones or the ground cost nothing.
+// A distant billboard on its silhouette card. It writes no depth of its own: the card's
+// stands (it lies in the billboard's plane), and so the depth test runs before the shader and
+// trees hidden behind nearer ones or the ground cost nothing.
 @fragment
 fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
     if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
@@ -556,8 +556,8 @@ fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
     return shade(in, h, true).colour;
 }
 
-// A billboard's shadow: where the view nearest the sun covers the sun-facing card. Billboards
-// have no depth, so the card's own (the plane through the centre) stands, and with no
+// A billboard's shadow: where the view nearest the sun covers its silhouette card, which lies
+// in that view's plane. Billboards have no depth, so the card's own stands, and with no
 // frag_depth written the depth test runs before the shader.
 @fragment
 fn fs_shadow_card(in: ProxyOut) {

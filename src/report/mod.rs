@@ -185,6 +185,7 @@ pub fn error_vs_time(ctx: &GpuContext, scene: &Scene, options: ReportOptions, ca
     let dirs = directions(options.quick);
     let mut bench = Bench::new(ctx, options.size);
     let mut rows = Vec::new();
+    let mut by_screen_size = Vec::new();
     for species in &scene.species {
         let radius_m = f64::from(species.model.bounds().radius) * TREE_HEIGHT_M;
         let all = settings(scene.bake, options.quick, ctx.device.limits().max_texture_array_layers);
@@ -199,6 +200,7 @@ pub fn error_vs_time(ctx: &GpuContext, scene: &Scene, options: ReportOptions, ca
         let reference_scene = bench_scene(species, scene.bake, render.clone());
         // The mesh is lit with the light's path from the scenario's own bake, like every mode.
         let (reference_bake, _) = cook(&ctx.device, &ctx.queue, &species.name, &species.model, scene.bake, cache_dir);
+        by_screen_size.extend(screen_size::species_rows(ctx, scene, species, &reference_bake, options));
         let mut geometry = bench.renderer(&reference_scene, std::slice::from_ref(&reference_bake));
         let references: Vec<_> = dirs.iter().map(|(_, d)| bench.capture(&mut geometry, &reference_scene, &view_from(&reference_scene, *d), options.repeats)).collect();
         let save = |mode: &str, k: usize, img: &image::RgbaImage| {
@@ -256,7 +258,6 @@ pub fn error_vs_time(ctx: &GpuContext, scene: &Scene, options: ReportOptions, ca
         }
     }
     mark_pareto(&mut rows);
-    let by_screen_size = screen_size::error_vs_screen_size(ctx, scene, options, cache_dir);
     Report { adapter: ctx.info.clone(), scenario: scene.name.clone(), size: options.size, directions: dirs.into_iter().map(|d| d.0).collect(), rows, by_screen_size }
 }
 

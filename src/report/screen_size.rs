@@ -7,11 +7,10 @@
 use super::bench::{bench_scene, side_for_span, view_from, Bench, Capture};
 use super::{directions, ReportOptions};
 use crate::gpu::GpuContext;
-use crate::lightfield::cook;
+use crate::lightfield::LightFieldBake;
 use crate::scenario::{ImpostorParams, RenderDesc, TreeMode};
-use crate::scene::Scene;
+use crate::scene::{Scene, Species};
 use serde::Serialize;
-use std::path::Path;
 
 /// Screen sizes measured: pixels across the tree's bounding sphere.
 pub const SIZES_PX: [u32; 6] = [12, 24, 48, 96, 192, 384];
@@ -67,38 +66,35 @@ fn rmse(reference: &[[f64; 3]], test: &[[f64; 3]]) -> f64 {
     if n == 0 { 0.0 } else { (sq / (3 * n) as f64).sqrt() }
 }
 
-/// Measures every mode of every species of `scene` at each screen size. The modes draw alone:
-/// the far-mode switch is off.
-pub fn error_vs_screen_size(ctx: &GpuContext, scene: &Scene, options: ReportOptions, cache_dir: Option<&Path>) -> Vec<SizeRow> {
+/// Measures every mode of `species` (of `scene`, with its light field `bake`) at each screen
+/// size. The modes draw alone: the far-mode switch is off.
+pub fn species_rows(ctx: &GpuContext, scene: &Scene, species: &Species, bake: &LightFieldBake, options: ReportOptions) -> Vec<SizeRow> {
     let dirs = directions(options.quick);
     let sizes: &[u32] = if options.quick { &QUICK_SIZES_PX } else { &SIZES_PX };
+    let bscene = bench_scene(species, scene.bake, scene.render.clone());
     let mut rows = Vec::new();
-    for species in &scene.species {
-        let (bake, _) = cook(&ctx.device, &ctx.queue, &species.name, &species.model, scene.bake, cache_dir);
-        let bscene = bench_scene(species, scene.bake, scene.render.clone());
-        for &size_px in sizes {
-            let side = side_for_span(size_px);
-            let mut fine = Bench::new(ctx, side * SUPERSAMPLE);
-            let mut bench = Bench::new(ctx, side);
-            let mut renderer = bench.renderer(&bscene, std::slice::from_ref(&bake));
-            let set = |renderer: &mut crate::render::Renderer, mode: TreeMode| {
-                let impostor = ImpostorParams { far_below_px: 0.0, far_mode: mode, ..scene.render.impostor };
-                renderer.set_settings(&ctx.device, RenderDesc { trees: mode, impostor, ..scene.render.clone() });
-            };
-            set(&mut renderer, TreeMode::Geometry);
-            let references: Vec<Vec<[f64; 3]>> =
-                dirs.iter().map(|(_, d)| premultiplied(&fine.capture(&mut renderer, &bscene, &view_from(&bscene, *d), 1), SUPERSAMPLE)).collect();
-            for mode in TreeMode::ALL {
-                set(&mut renderer, mode);
-                let (mut error, mut ms) = (0.0, 0.0);
-                for ((_, d), reference) in dirs.iter().zip(&references) {
-                    let c = bench.capture(&mut renderer, &bscene, &view_from(&bscene, *d), options.repeats);
-                    error += rmse(reference, &premultiplied(&c, 1));
-                    ms += c.ms;
-                }
-                let n = dirs.len() as f64;
-                rows.push(SizeRow { species: species.name.clone(), mode: mode.name(), size_px, rmse: error / n, ms: ms / n });
+    for &size_px in sizes {
+        let side = side_for_span(size_px);
+        let mut fine = Bench::new(ctx, side * SUPERSAMPLE);
+        let mut bench = Bench::new(ctx, side);
+        let mut renderer = bench.renderer(&bscene, std::slice::from_ref(bake));
+        let set = |renderer: &mut crate::render::Renderer, mode: TreeMode| {
+            let impostor = ImpostorParams { far_below_px: 0.0, far_mode: mode, ..scene.render.impostor };
+            renderer.set_settings(&ctx.device, RenderDesc { trees: mode, impostor, ..scene.render.clone() });
+        };
+        set(&mut renderer, TreeMode::Geometry);
+        let references: Vec<Vec<[f64; 3]>> =
+            dirs.iter().map(|(_, d)| premultiplied(&fine.capture(&mut renderer, &bscene, &view_from(&bscene, *d), 1), SUPERSAMPLE)).collect();
+        for mode in TreeMode::ALL {
+            set(&mut renderer, mode);
+            let (mut error, mut ms) = (0.0, 0.0);
+            for ((_, d), reference) in dirs.iter().zip(&references) {
+                let c = bench.capture(&mut renderer, &bscene, &view_from(&bscene, *d), options.repeats);
+                error += rmse(reference, &premultiplied(&c, 1));
+                ms += c.ms;
             }
+            let n = dirs.len() as f64;
+            rows.push(SizeRow { species: species.name.clone(), mode: mode.name(), size_px, rmse: error / n, ms: ms / n });
         }
     }
     rows

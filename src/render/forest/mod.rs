@@ -79,6 +79,14 @@ impl InstanceList {
         queue.write_buffer(&self.buffer, 0, bytes);
         self.count = list.len() as u32;
     }
+
+    /// Uploads the instances of `keyed` in increasing order of their keys (nearest first, for
+    /// the early depth test).
+    fn upload_sorted(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, keyed: &mut [(f64, TreeInstance)]) {
+        keyed.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let list: Vec<TreeInstance> = keyed.iter().map(|(_, t)| *t).collect();
+        self.upload(device, queue, &list);
+    }
 }
 
 impl TreeInstance {
@@ -280,10 +288,8 @@ impl ForestPass {
             }
         }
         for ((s, near), far) in self.species.iter_mut().zip(&near_lists).zip(&mut far_lists) {
-            far.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-            let far: Vec<TreeInstance> = far.iter().map(|(_, t)| *t).collect();
             s.near.upload(device, queue, near);
-            s.far.upload(device, queue, &far);
+            s.far.upload_sorted(device, queue, far);
             s.crossfade = lod_on && s.lightfield.is_some();
             if let Some((_, bake)) = &s.lightfield {
                 let b = bake.bounds;
@@ -374,9 +380,7 @@ impl ForestPass {
             lists[t.species].push((p.z, TreeInstance::of(t, eye)));
         }
         for (s, list) in self.species.iter_mut().zip(&mut lists) {
-            list.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-            let trees: Vec<TreeInstance> = list.iter().map(|(_, t)| *t).collect();
-            s.casters[cascade].upload(device, queue, &trees);
+            s.casters[cascade].upload_sorted(device, queue, list);
         }
     }
 

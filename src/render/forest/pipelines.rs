@@ -129,8 +129,8 @@ impl ForestPass {
 }
 
 /// How trees cast into the shadow maps when drawn in `mode`: meshes as meshes, and every
-/// impostor as a billboard on a sun-facing card. The map is sampled where the sun enters a
-/// crown, outside it, so a caster needs its silhouette as the sun sees it, which the view
+/// impostor as a billboard on the silhouette card of the view nearest the sun. The map is
+/// sampled where the sun enters a crown, outside it, so a caster needs its silhouette as the sun sees it, which the view
 /// nearest the sun holds, and not the depth within the crown that the costly modes find
 /// (measured: a hybrid caster costs some hundred times a card).
 pub(super) fn caster_mode(mode: TreeMode) -> TreeMode {
