@@ -32,6 +32,11 @@ fn text(o: &Output) -> String {
 /// Runs `sylva bench SCENARIO` into `out` and returns bench.json's path.
 fn bench(scenario: &Path, out: &Path) -> PathBuf {
     let _one = GPU.lock().unwrap_or_else(|e| e.into_inner());
+    bench_holding_the_gpu(scenario, out)
+}
+
+/// `bench`, for a caller that already holds `GPU`.
+fn bench_holding_the_gpu(scenario: &Path, out: &Path) -> PathBuf {
     let o = sylva(&["bench", scenario.to_str().unwrap(), "--frames", "40", "--warmup", "8", "--size", "320x180", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("calibration median"), "{}", text(&o));
@@ -101,6 +106,10 @@ fn two_runs_of_one_build_give_identical_counters_and_never_slower() {
 
 #[test]
 fn a_busy_machine_during_one_run_never_makes_an_unchanged_build_slower() {
+    // The baseline first, quiet; then the GPU is held from before the load starts until it
+    // stops, so that the load disturbs this test's run alone and no other test's.
+    let base = baseline();
+    let gpu = GPU.lock().unwrap_or_else(|e| e.into_inner());
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let busy: Vec<_> = (0..2)
         .map(|_| {
@@ -114,10 +123,11 @@ fn a_busy_machine_during_one_run_never_makes_an_unchanged_build_slower() {
             })
         })
         .collect();
-    let loaded = bench(&root().join("scenarios/demo.ron"), &tmp("busy"));
+    let loaded = bench_holding_the_gpu(&root().join("scenarios/demo.ron"), &tmp("busy"));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     busy.into_iter().for_each(|t| drop(t.join()));
-    let (code, cmp, out) = compare(&loaded, baseline(), &tmp("busy"));
+    drop(gpu);
+    let (code, cmp, out) = compare(&loaded, base, &tmp("busy"));
     assert!(code == 0 || code == 5, "same or inconclusive, never a regression: {out}");
     assert!(no_row_slower(&cmp), "{out}");
     // Nor any other false verdict: under load the gate says "inconclusive" or "same".
