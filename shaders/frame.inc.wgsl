@@ -46,8 +46,14 @@ struct Frame {
 // near cascade around the frame's centre, else the far one, dithered across the seam, with
 // 4×4 texels of percentage-closer filtering; 1 outside both or without shadows.
 fn sun_visibility(rel: vec3<f32>) -> f32 {
+    return map_visibility(rel).x;
+}
+
+// The shadow maps at `rel`: x the sun's visibility (as `sun_visibility`), y how much the maps
+// hold the point (1 inside, fading to 0 past the far cascade or without shadows).
+fn map_visibility(rel: vec3<f32>) -> vec2<f32> {
     if (frame.shadow.x < 0.5) {
-        return 1.0;
+        return vec2<f32>(1.0, 0.0);
     }
     let p_near = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
     let p_far = frame.shadow_far_view_proj * vec4<f32>(rel, 1.0);
@@ -64,7 +70,53 @@ fn sun_visibility(rel: vec3<f32>) -> f32 {
     let lit = filtered_shadow(p, layer, select(frame.shadow.w, frame.shadow.y, use_near));
     // Past the far cascade's region, shadows fade out.
     let far_share = region_share(p_far.xy, frame.shadow_far_region);
-    return select(mix(1.0, lit, far_share), lit, use_near);
+    return select(vec2<f32>(mix(1.0, lit, far_share), far_share), vec2<f32>(lit, 1.0), use_near);
+}
+
+// The sun's expected visibility at a crown point `depth_m` below the tops of a stand of trees
+// `height_m` tall, `spacing_m` apart (< 0: a tree alone), whose crowns have optical depth
+// `sun_area` towards the sun per (height / spacing)² (a(θ_l) / cos θ_l, from the light
+// field's views): the Boolean model's gap fraction over the part of the neighbours' crowns
+// above the point, exp(-a(θ_l) / cos θ_l · (h / s)² · δ / h) (Nilson 1971; Bruneton & Neyret
+// 2012, sec. 4). The far forest's canopy layer shades its crowns by the same rule.
+fn stand_shade(depth_m: f32, spacing_m: f32, height_m: f32, sun_area: f32) -> f32 {
+    if (spacing_m <= 0.0) {
+        return 1.0;
+    }
+    return exp(-sun_area * height_m * max(depth_m, 0.0) / (spacing_m * spacing_m));
+}
+
+// A stand seen from far, by its crowns' optical depths along the view (tau_v) and towards
+// the sun (tau_l), each a(θ) / cos θ · (h / s)²: the crown points the eye sees lie at depths δ
+// below the tops distributed as the view's gap fraction falls, p(δ) ∝ exp(-τ_v·δ/h) on
+// [0, h]. Averaged over them: x, the sun's share through the neighbours, E[exp(-τ_l·δ/h)]
+// (`stand_shade` at each δ), τ_v/(τ_v+τ_l) for a deep canopy and the whole-crown mean for a
+// sparse one, all of it in the hot spot (`correlation` 1), where the eye sees what the sun
+// lights; y, their mean depth as a fraction of h, for the neighbours' share of the sky.
+fn stand_statistics(tau_v: f32, tau_l: f32, correlation: f32) -> vec2<f32> {
+    let v = max(tau_v, 1e-4);
+    let l = max(tau_l, 0.0);
+    let seen = 1.0 - exp(-v);
+    let lit = v / (v + l) * (1.0 - exp(-(v + l))) / seen;
+    return vec2<f32>(mix(lit, 1.0, correlation), max(1.0 / v - exp(-v) / seen, 0.0));
+}
+
+// How far a point `distance_m` from the eye is into the band where the scattered forest's
+// trees fade out and the canopy layer fades in (`fade`: from, to; to = 0: no trees drawn, all
+// canopy): 0 before it, 1 past it.
+fn canopy_weight(distance_m: f32, fade: vec2<f32>) -> f32 {
+    if (fade.y <= 0.0) {
+        return 1.0;
+    }
+    return clamp((distance_m - fade.x) / max(fade.y - fade.x, 1e-3), 0.0, 1.0);
+}
+
+// The sun's visibility at a tree point: the shadow maps where they hold it, the stand's
+// expected shade (`stand_shade`) where they do not (beyond them no neighbour casts), blended
+// across the maps' fading edge. `rel` is where the sun's ray enters the crown.
+fn tree_sun_visibility(rel: vec3<f32>, depth_m: f32, spacing_m: f32, height_m: f32, sun_area: f32) -> f32 {
+    let map = map_visibility(rel);
+    return map.x * mix(stand_shade(depth_m, spacing_m, height_m, sun_area), 1.0, map.y);
 }
 
 // Interleaved gradient noise (as `dither`) on the far map's texel grid at clip point p.

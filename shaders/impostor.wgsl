@@ -22,7 +22,9 @@ struct InstanceIn {
 };
 
 struct ProxyOut {
-    @builtin(position) position: vec4<f32>,
+    // Invariant: a distant billboard's depth pre-pass and its colour pass must rasterise the
+    // card to the same depths, bit for bit, for the colour pass's equal test.
+    @builtin(position) @invariant position: vec4<f32>,
     @location(0) rel_pos: vec3<f32>,
     @location(1) @interpolate(flat) centre: vec3<f32>,
     @location(2) @interpolate(flat) radius: f32,
@@ -219,23 +221,42 @@ fn alpha_cut(lod: f32) -> f32 {
 }
 
 // Billboard (the related work's baseline): the nearest view on the plane through the centre
-// facing that view; no depth.
-fn reconstruct_billboard(w: ViewWeights) -> Hit {
-    let best = nearest_view(w);
-    let back = lf_views[w.views[best]].back.xyz;
+// facing that view; no depth. Returns the view and where the ray meets its plane (t < 0:
+// the ray runs along it and sees nothing).
+fn billboard_plane(w: ViewWeights) -> vec2<f32> {
+    let view = w.views[nearest_view(w)];
+    let back = lf_views[view].back.xyz;
     let denom = dot(g_ray, back);
+    if (abs(denom) < 1e-6) {
+        return vec2<f32>(f32(view), -1.0);
+    }
+    return vec2<f32>(f32(view), -dot(g_eye, back) / denom);
+}
+
+fn reconstruct_billboard(w: ViewWeights) -> Hit {
+    let plane = billboard_plane(w);
     var h: Hit;
     h.found = false;
-    if (abs(denom) < 1e-6) {
+    if (plane.y < 0.0) {
         return h;
     }
-    let t = -dot(g_eye, back) / denom;
-    let s = sample_view(w.views[best], t);
+    let s = sample_view(u32(plane.x), plane.y);
     h.found = s.colour.a >= g_alpha_cut;
-    h.t = t;
+    h.t = plane.y;
     h.colour = s.colour;
     h.occlusion = s.colour.a * s.data.y;
     return h;
+}
+
+// Whether the billboard covers the pixel: its coverage alone, one fetch instead of two.
+fn billboard_covers(w: ViewWeights) -> bool {
+    let plane = billboard_plane(w);
+    if (plane.y < 0.0) {
+        return false;
+    }
+    let view = u32(plane.x);
+    let uv = view_uv(view, g_eye + plane.y * g_ray);
+    return textureSampleLevel(lf_colour, lf_sampler, uv, i32(view), g_lod).a >= g_alpha_cut;
 }
 
 // Iterative reconstruction (Todt et al.; Fang et al. sec. 3.1, eq. 2-5): project the estimate into the
@@ -514,7 +535,9 @@ fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = rel + frame.sun_dir.xyz * (path * in.radius / species.sphere.w + 0.05 * in.radius);
-    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, in.tree.x - rel.z, in.tree.y, sun_visibility(entry));
+    let height = in.radius / species.sphere.w;
+    let lit = stand_lighting(in.tree.x - rel.z, in.tree.y, height, entry, -normalize(rel), length(in.centre));
+    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, lit.y, in.tree.y, lit.x);
     var out: Shaded;
     out.colour = vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
     out.clip = frame.view_proj * vec4<f32>(rel, 1.0);
@@ -540,19 +563,29 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     return out;
 }
 
-// A distant billboard on its silhouette card. It writes no depth of its own: the card's
-// stands (it lies in the billboard's plane), and so the depth test runs before the shader and
-// trees hidden behind nearer ones or the ground cost nothing.
+// A distant billboard on its silhouette card is drawn twice. First its depth alone: the card's
+// own depth stands (it lies in the billboard's plane), so with no frag_depth written the depth
+// test runs before the shader and trees hidden behind nearer ones or the ground cost nothing,
+// and this shader only decides coverage (one fetch). Then its colour, with the depth test
+// `Equal` and no discard: llvmpipe then tests depth before the shader and skips every 4 × 4
+// stamp of the card that a nearer tree or the ground hides, so the lighting runs about once
+// per pixel shown instead of once per card pixel that was nearest when it was drawn.
 @fragment
-fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
+fn fs_card_depth(in: ProxyOut) {
     if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
         discard;
     }
     begin_ray(in);
-    let h = reconstruct_billboard(ViewWeights(in.eye_views, in.eye_weights));
-    if (!h.found) {
+    if (!billboard_covers(ViewWeights(in.eye_views, in.eye_weights))) {
         discard;
     }
+}
+
+// The colour pass after `fs_card_depth`: only pixels it kept pass the equal test.
+@fragment
+fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
+    begin_ray(in);
+    let h = reconstruct_billboard(ViewWeights(in.eye_views, in.eye_weights));
     return shade(in, h, true).colour;
 }
 

@@ -24,12 +24,17 @@ struct Species {
     sphere: vec4<f32>,
     // x: lattice N, y: most iterations, z: ray steps across the sphere, w: view resolution.
     counts: vec4<u32>,
-    // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: unused.
+    // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: the crowns'
+    // optical depth towards the sun per (tree height / spacing)², a(θ_l) / cos θ_l (see
+    // `tree_sun_visibility`).
     params: vec4<f32>,
     // x: the far distance (metres); y: metres of distance per metre of bounding radius at
     // which a tree is too small on screen for the near mode (see `crossfade_discards`);
     // z, w: where the scattered forest starts and ends fading out (w = 0: no fade).
     lod: vec4<f32>,
+    // The crowns' silhouette area at height 1 seen at zenith cosine μ: x + y·μ + z·μ²
+    // (`FarField::area_fit`, src/lightfield/far_field.rs).
+    area: vec4<f32>,
 };
 @group(3) @binding(0) var<uniform> species: Species;
 
@@ -102,4 +107,24 @@ fn view_light_path(p: vec3<f32>, v: u32, lod: f32) -> vec2<f32> {
     // z of the first surface the sun meets, against p's own z along the view axis.
     let entry = 1.0 - 2.0 * depth;
     return vec2<f32>(max(entry - dot(p, lf_views[v].back.xyz), 0.0), 1.0);
+}
+
+// The sun's visibility (x) and the depth below the tops for the sky's share (y, metres) of a
+// tree point `depth_m` below the top of a tree `height_m` tall in a stand `spacing_m` apart,
+// whose sun ray enters the crown at `entry`, seen along `to_eye` from a tree `distance_m`
+// away: the point's own (`tree_sun_visibility`) before the forest's fade band, converging
+// across it to the stand's statistics that the terrain's canopy layer draws beyond
+// (`stand_statistics`), so that the mean colour does not step where the trees hand over.
+fn stand_lighting(depth_m: f32, spacing_m: f32, height_m: f32, entry: vec3<f32>, to_eye: vec3<f32>, distance_m: f32) -> vec2<f32> {
+    let own = vec2<f32>(tree_sun_visibility(entry, depth_m, spacing_m, height_m, species.params.w), depth_m);
+    if (spacing_m <= 0.0 || species.lod.w <= 0.0) {
+        return own;
+    }
+    let w = canopy_weight(distance_m, species.lod.zw);
+    let per_stand = height_m * height_m / (spacing_m * spacing_m);
+    let mu = clamp(to_eye.z, 0.0, 1.0);
+    let tau_v = max(species.area.x + mu * (species.area.y + mu * species.area.z), 0.0) / max(mu, 0.05) * per_stand;
+    let correlation = exp(-frame.tree_light.z * acos(clamp(dot(to_eye, frame.sun_dir.xyz), -1.0, 1.0)));
+    let stats = stand_statistics(tau_v, species.params.w * per_stand, correlation);
+    return mix(own, vec2<f32>(stats.x, stats.y * height_m), w);
 }

@@ -18,6 +18,35 @@ struct TerrainParams {
 @group(1) @binding(2) var normals: texture_2d<f32>;
 @group(1) @binding(3) var normal_sampler: sampler;
 
+// The far forest: 1 where the scatter puts trees on the terrain (src/render/canopy.rs).
+override CANOPY: u32 = 0u;
+
+// Keep in sync with `CanopyUniforms` in src/render/canopy.rs: one lane per coverage channel.
+struct Canopy {
+    // The silhouette area of a tree of height 1 at view zenith cosine μ:
+    // area[0] + area[1]·μ + area[2]·μ².
+    area: array<vec4<f32>, 3>,
+    // a(θ) / cos θ towards this frame's sun, and at 60° (the sky hemisphere's mean).
+    sun_depth: vec4<f32>,
+    sky_depth: vec4<f32>,
+    // 1 / h² (0: no trees) and h, the root-mean-square tree height, metres.
+    inv_height2: vec4<f32>,
+    height: vec4<f32>,
+    // Bounding radius in tree heights.
+    radius: vec4<f32>,
+    // The crowns' mean sky visibility δ (Ao) and linear albedo (r, g, b).
+    occlusion: vec4<f32>,
+    albedo: array<vec4<f32>, 3>,
+    // x, y: distances over which the impostors fade out and the canopy fades in.
+    fade: vec4<f32>,
+};
+
+// Per coverage channel, Σ h² of the scattered trees per m² of ground, box-filtered and
+// mipmapped over the heightmap's rectangle (src/forest/canopy.rs).
+@group(1) @binding(4) var canopy_density: texture_2d<f32>;
+@group(1) @binding(5) var canopy_sampler: sampler;
+@group(1) @binding(6) var<uniform> canopy: Canopy;
+
 struct TerrainIn {
     // Template: cell offset within the chunk (x, y) and 1 for a skirt vertex (z).
     @location(0) cell: vec3<u32>,
@@ -34,6 +63,8 @@ struct TerrainOut {
     @location(0) rel_pos: vec3<f32>,
     @location(1) uv: vec2<f32>,
     @location(2) height: f32,
+    // Where the point lies on the heightmap's rectangle (0..1 east, north).
+    @location(3) canopy_uv: vec2<f32>,
 };
 
 @vertex
@@ -49,6 +80,7 @@ fn vs_main(v: TerrainIn) -> TerrainOut {
     out.rel_pos = rel;
     out.uv = (vec2<f32>(cell) + 0.5) / vec2<f32>(terrain.grid_size);
     out.height = h;
+    out.canopy_uv = vec2<f32>(cell) / vec2<f32>(max(terrain.grid_size - vec2<u32>(1u), vec2<u32>(1u)));
     return out;
 }
 
@@ -71,14 +103,66 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
     return mix(by_altitude, rock, t * t * (3.0 - 2.0 * t));
 }
 
+// The forest on the ground at `in` (albedo `albedo`, normal n, shadow maps `map` as
+// `map_visibility` gives them): L = (1 - w·C)·L_floor + w·C·L_crowns, with C = 1 - T_v the
+// crowns' share of the view and w the canopy's weight across the trees' fade band (0 where
+// the impostors stand, 1 beyond them).
+// - The forest floor, wherever the scatter puts trees (under the impostors too): the shadow
+//   maps where they hold it; beyond them, lit where the sun's ray misses the crowns (T_l),
+//   wholly in the hot spot, where the eye looks down the sun's own gaps; it sees the sky
+//   through the gaps around it (the gap fraction at 60°, the hemisphere's mean).
+// - The crowns, lit by `forest_radiance` as the impostors are, with the species' mean albedo
+//   and δ from their light fields, the neighbours' shade and depth of `stand_statistics`, and
+//   their own crown's transmittance averaged over the visible side: the (1 + v·l) / 2 of it
+//   that faces the sun is lit directly, the rest through the crown's radius.
+fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>) -> vec3<f32> {
+    let d = textureSample(canopy_density, canopy_sampler, in.canopy_uv);
+    let dist = length(in.rel_pos);
+    let to_eye = -in.rel_pos / max(dist, 1e-3);
+    let w = canopy_weight(dist, canopy.fade.xy);
+    let l = frame.sun_dir.xyz;
+    // Optical depths of the crowns, the Boolean model's λ·a(θ) / cos θ per channel, summed:
+    // the gap fraction along a direction is exp(-depth) (Bruneton & Neyret 2012, sec. 4;
+    // Nilson 1971).
+    let mu = clamp(to_eye.z, 0.0, 1.0);
+    let seen = d * max(canopy.area[0] + mu * (canopy.area[1] + mu * canopy.area[2]), vec4<f32>(0.0));
+    let tau_v = (seen.x + seen.y + seen.z + seen.w) / max(mu, 0.05);
+    let tau_l = dot(d, canopy.sun_depth);
+    let t_v = exp(-tau_v);
+    let v_dot_l = clamp(dot(to_eye, l), -1.0, 1.0);
+    let correlation = exp(-frame.tree_light.z * acos(v_dot_l));
+    let floor_lit = map.x * mix(mix(exp(-tau_l), 1.0, correlation), 1.0, map.y);
+    let sun = frame.sun_irradiance.rgb * (max(dot(n, l), 0.0) * floor_lit);
+    let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth)));
+    let floor = albedo * (sun + sky) / PI;
+    // The crowns the eye sees, the channels in proportion to their visible area.
+    let share = seen / max(seen.x + seen.y + seen.z + seen.w, 1e-12);
+    let crown_albedo = vec3<f32>(dot(share, canopy.albedo[0]), dot(share, canopy.albedo[1]), dot(share, canopy.albedo[2]));
+    let radius = dot(share, canopy.radius);
+    let height = dot(share, canopy.height);
+    let tau = max(frame.tree_light.x, 1e-6);
+    let facing = 0.5 * (1.0 + v_dot_l);
+    let own = facing + (1.0 - facing) * exp(-tau * 2.0 * radius);
+    let path = -log(max(own, 1e-6)) / tau;
+    let spacing = inverseSqrt(max(dot(d, canopy.inv_height2), 1e-8));
+    let stats = stand_statistics(tau_v, tau_l, correlation);
+    let crowns = forest_radiance(crown_albedo, dot(share, canopy.occlusion), path, v_dot_l, n.z, stats.y * height, spacing, stats.x);
+    return mix(floor, crowns, w * (1.0 - t_v));
+}
+
 @fragment
 fn fs_main(in: TerrainOut) -> @location(0) vec4<f32> {
     let n = normalize(textureSample(normals, normal_sampler, in.uv).xyz);
     let altitude = (in.height - terrain.height_min) * terrain.height_inv_range;
     let albedo = terrain_albedo(altitude, n.z);
     // Lambert sun plus the part of the sky a tilted surface sees: lighting::shade_terrain.
-    let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * sun_visibility(in.rel_pos));
-    let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z));
-    let radiance = albedo * (sun + sky) / PI;
+    var radiance: vec3<f32>;
+    if (CANOPY == 1u) {
+        radiance = forest_on_ground(in, n, albedo, map_visibility(in.rel_pos));
+    } else {
+        let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * sun_visibility(in.rel_pos));
+        let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z));
+        radiance = albedo * (sun + sky) / PI;
+    }
     return vec4<f32>(tonemap(apply_haze(radiance, length(in.rel_pos))), 1.0);
 }

@@ -432,3 +432,51 @@ fn cached_shadows_on_the_ground_follow_the_flight_as_maps_drawn_every_frame_do()
         assert!(kept <= drawn + 0.005, "frame {}: {:.2}% of the ground changed with kept maps, {:.2}% with fresh ones", frames.start + k as u64, 100.0 * kept, 100.0 * drawn);
     }
 }
+
+/// Renders `scene` from straight above the middle of its 768 m terrain, 600 m up, heading
+/// north (east is to the right; the view spans 625 m), after the forest's tiles have streamed
+/// in.
+fn from_above(scene: &Scene) -> image::RgbaImage {
+    let ctx = gpu();
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, &lightfields(scene), COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, SIZE);
+    let camera = CameraPose { position: DVec3::new(384.0, 384.0, 650.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
+    for _ in 0..2 {
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        renderer.render(&ctx.queue, &mut encoder, scene, &input(camera, SunPosition { azimuth_deg: 200.0, elevation_deg: 45.0 }), &target.targets(), None);
+        target.copy_to_readback(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+    }
+    target.read_image(&ctx.device)
+}
+
+#[test]
+fn the_far_forest_lies_where_the_scatter_puts_trees_and_nowhere_else() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/small_forest.ron");
+    let mut scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
+    // Trees only on the east half; every tree farther than the impostors reach (1 m), so all
+    // of the forest is the terrain's canopy layer.
+    let east = sylva::forest::scatter::DensityMask::from_values(2, 1, vec![0.0, 1.0]);
+    for layer in &mut scene.forest {
+        layer.mask = Some(east.clone());
+    }
+    scene.render.forest_distance_m = 1.0;
+    scene.render.visibility_m = 1.0e6;
+    let forest = from_above(&scene);
+    let mut bare = scene.clone();
+    bare.forest.clear();
+    let ground = from_above(&bare);
+    let mean_green = |img: &image::RgbaImage, xs: std::ops::Range<u32>| {
+        let n = (xs.len() * 80) as f64;
+        xs.flat_map(|x| (32..112).map(move |y| (x, y))).map(|(x, y)| f64::from(img.get_pixel(x, y)[1])).sum::<f64>() / n
+    };
+    let (west, east) = (SIZE.0 / 2 - 100..SIZE.0 / 2 - 10, SIZE.0 / 2 + 10..SIZE.0 / 2 + 100);
+    let (forest_west, ground_west) = (mean_green(&forest, west.clone()), mean_green(&ground, west));
+    let (forest_east, ground_east) = (mean_green(&forest, east.clone()), mean_green(&ground, east));
+    if (forest_west - ground_west).abs() > 0.5 || forest_east > 0.95 * ground_east {
+        forest.save(out_dir().join("far-forest-actual.png")).unwrap();
+        ground.save(out_dir().join("far-forest-bare.png")).unwrap();
+    }
+    assert!((forest_west - ground_west).abs() <= 0.5, "no trees west: {forest_west:.2} against bare ground {ground_west:.2}");
+    assert!(forest_east < 0.95 * ground_east, "the canopy east ({forest_east:.1}) is darker than bare ground ({ground_east:.1})");
+}

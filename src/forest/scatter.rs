@@ -42,6 +42,12 @@ impl DensityMask {
         Ok(DensityMask { width: w as usize, height: h as usize, values: luma.as_raw().iter().map(|&v| f32::from(v) / 65535.0).collect() })
     }
 
+    /// A mask of `width` × `height` values in [0, 1], rows north first.
+    pub fn from_values(width: usize, height: usize, values: Vec<f32>) -> Self {
+        assert_eq!(values.len(), width * height, "a mask needs a value per texel");
+        DensityMask { width, height, values }
+    }
+
     /// The mask's value at fractions (u east, v north) of the terrain rectangle (nearest).
     pub fn at(&self, u: f64, v: f64) -> f64 {
         let x = ((u * self.width as f64) as usize).min(self.width - 1);

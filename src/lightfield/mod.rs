@@ -3,6 +3,7 @@
 
 pub mod bake;
 pub mod cache;
+pub mod far_field;
 pub mod textures;
 pub mod views;
 

@@ -4,6 +4,7 @@
 //! simulator hands in its own, and the command line is just one more host. Everything a frame
 //! depends on arrives in a [`FrameInput`]; nothing here reads a clock or a file.
 
+mod canopy;
 mod forest;
 mod plan;
 mod reload;
@@ -20,6 +21,8 @@ pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
 use crate::budget::{GpuTimer, PassProbe, PassWork, ProbedPass};
+use crate::forest::canopy::CoverageMap;
+use crate::lightfield::far_field::FarField;
 use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
 use crate::camera::CameraPose;
@@ -140,6 +143,9 @@ pub struct Renderer {
     cascades_used: [bool; shadow::CASCADES],
     sky: sky::SkyPass,
     terrain: terrain::TerrainPass,
+    /// The scattered forest over the whole terrain, which the terrain pass's canopy layer
+    /// draws (kept to rebuild that pass when only the species' light fields change).
+    canopy_map: CoverageMap,
     forest: Option<forest::ForestPass>,
     /// The scattered forest's tiles near the camera.
     tiles: crate::forest::stream::TileCache,
@@ -149,6 +155,11 @@ pub struct Renderer {
     frame_layout: wgpu::BindGroupLayout,
     color_format: wgpu::TextureFormat,
     shaders: Arc<ShaderSet>,
+}
+
+/// Each species' far-field statistics, from its light field (`None`: it has none).
+fn far_fields(scene: &Scene, lightfields: &[LightFieldBake]) -> Vec<Option<FarField>> {
+    (0..scene.species.len()).map(|k| lightfields.get(k).map(FarField::from_bake)).collect()
 }
 
 impl Renderer {
@@ -227,7 +238,9 @@ impl Renderer {
             std::array::from_fn(|k| frame_group("shadow frame", &shadow_frame_buffers[k], &shadow_map.blank));
         let shaders = Arc::new(ShaderSet::built_in());
         let sky = sky::SkyPass::new(device, &frame_layout, color_format, &shaders);
-        let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders);
+        let canopy_map = CoverageMap::for_scene(scene);
+        let canopy = canopy::CanopyLayer::new(device, queue, &canopy_map, &far_fields(scene, lightfields));
+        let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders, canopy);
         let forest = scene
             .draws_trees()
             .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields, shaders.clone()));
@@ -245,6 +258,7 @@ impl Renderer {
             shadow_centre: None,
             sky,
             terrain,
+            canopy_map,
             forest,
             tiles: Default::default(),
             settings: scene.render.clone(),
@@ -253,6 +267,13 @@ impl Renderer {
             color_format,
             shaders,
         }
+    }
+
+    /// Rebuilds the terrain pass, with its canopy layer, for `scene` (the coverage map as it
+    /// stands).
+    fn rebuild_terrain(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, lightfields: &[LightFieldBake]) {
+        let canopy = canopy::CanopyLayer::new(device, queue, &self.canopy_map, &far_fields(scene, lightfields));
+        self.terrain = terrain::TerrainPass::new(device, queue, &self.frame_layout, self.color_format, &scene.terrain, scene.height_range_m, &self.shaders, canopy);
     }
 
     /// Scatters every forest tile the camera of `input` needs at once, instead of a few a

@@ -2,7 +2,8 @@
 //! change touches, and swapping in new shaders only when they pass validation (built inside a
 //! wgpu error scope; on an error the old pipelines stay).
 
-use super::{forest, sky, terrain, RenderPlan, Renderer, ShaderSet};
+use super::{forest, sky, RenderPlan, Renderer, ShaderSet};
+use crate::forest::canopy::CoverageMap;
 use crate::lightfield::LightFieldBake;
 use crate::reload::Changes;
 use crate::scene::Scene;
@@ -14,8 +15,13 @@ impl Renderer {
     /// of `changes.species` (or all, for `species_list`) cooked anew. The tree mode returns to
     /// the scenario's: a host that overrides it sets it again.
     pub fn apply(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, changes: &Changes, lightfields: &[LightFieldBake]) {
-        if changes.terrain {
-            self.terrain = terrain::TerrainPass::new(device, queue, &self.frame_layout, self.color_format, &scene.terrain, scene.height_range_m, &self.shaders);
+        // The canopy layer is drawn by the terrain pass, from the scatter over the terrain and
+        // the species' light fields.
+        if changes.terrain || changes.scatter || changes.species_list {
+            self.canopy_map = CoverageMap::for_scene(scene);
+        }
+        if changes.terrain || changes.scatter || changes.species_list || !changes.species.is_empty() {
+            self.rebuild_terrain(device, queue, scene, lightfields);
         }
         if changes.scatter {
             // Tiles are scattered again as the camera needs them.

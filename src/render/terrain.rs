@@ -1,6 +1,7 @@
 //! The terrain pass: heightmap textures, one template mesh per level of detail, and the chunks
 //! of the frame drawn instanced, each at its level.
 
+use super::canopy::CanopyLayer;
 use super::{shaders::ShaderSet, uniforms, FrameInput, DEPTH_FORMAT};
 use crate::scenario::RenderDesc;
 use crate::terrain::{Frustum, Terrain};
@@ -47,8 +48,10 @@ pub struct TerrainPass {
     view: ChunkSet,
     /// The chunks each shadow cascade's map covers, as of its last drawing.
     shadow: [ChunkSet; super::shadow::CASCADES],
-    /// Bytes of the height and normal textures.
+    /// Bytes of the height, normal and coverage textures.
     texture_bytes: u64,
+    /// The far forest drawn on the ground beyond the impostors.
+    canopy: CanopyLayer,
 }
 
 /// A set of chunks to draw: their instances and each level's range of them.
@@ -118,7 +121,9 @@ pub struct TerrainStats {
 
 impl TerrainPass {
     /// Uploads `terrain` (heights, normals, templates) and builds the pipeline. `height_range`
-    /// is the scenario's (min, max), which the shading maps to relative altitude.
+    /// is the scenario's (min, max), which the shading maps to relative altitude; `canopy` is
+    /// the far forest on it.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -127,6 +132,7 @@ impl TerrainPass {
         terrain: &Terrain,
         height_range: (f64, f64),
         shaders: &ShaderSet,
+        canopy: CanopyLayer,
     ) -> Self {
         let hm = &terrain.heightmap;
         let size = wgpu::Extent3d { width: hm.width as u32, height: hm.height as u32, depth_or_array_layers: 1 };
@@ -192,6 +198,9 @@ impl TerrainPass {
                 entry(1, texture_ty(false)),
                 entry(2, texture_ty(true)),
                 entry(3, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
+                entry(4, texture_ty(true)),
+                entry(5, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
+                entry(6, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
             ],
         });
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -202,6 +211,9 @@ impl TerrainPass {
                 wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&heights) },
                 wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&normals) },
                 wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&sampler) },
+                wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&canopy.view) },
+                wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::Sampler(&canopy.sampler) },
+                wgpu::BindGroupEntry { binding: 6, resource: canopy.uniforms.as_entire_binding() },
             ],
         });
         let lods = (0..terrain.chunks.lod_count())
@@ -217,11 +229,12 @@ impl TerrainPass {
                 }
             })
             .collect();
-        let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format), shaders);
-        let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None, shaders);
+        let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format), shaders, canopy.drawn);
+        let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None, shaders, false);
         let view = ChunkSet::new(device, terrain);
         let shadow = std::array::from_fn(|_| ChunkSet::new(device, terrain));
-        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, view, shadow, texture_bytes }
+        texture_bytes += canopy.texture_bytes;
+        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, view, shadow, texture_bytes, canopy }
     }
 
     /// Bytes of the terrain's textures.
@@ -238,8 +251,8 @@ impl TerrainPass {
         format: wgpu::TextureFormat,
         shaders: &ShaderSet,
     ) -> [wgpu::RenderPipeline; 2] {
-        let pipeline = Self::pipeline(device, frame_layout, &self.layout, Some(format), shaders);
-        let shadow = Self::pipeline(device, frame_layout, &self.layout, None, shaders);
+        let pipeline = Self::pipeline(device, frame_layout, &self.layout, Some(format), shaders, self.canopy.drawn);
+        let shadow = Self::pipeline(device, frame_layout, &self.layout, None, shaders, false);
         [std::mem::replace(&mut self.pipeline, pipeline), std::mem::replace(&mut self.shadow_pipeline, shadow)]
     }
 
@@ -255,6 +268,7 @@ impl TerrainPass {
         terrain_layout: &wgpu::BindGroupLayout,
         format: Option<wgpu::TextureFormat>,
         shaders: &ShaderSet,
+        canopy: bool,
     ) -> wgpu::RenderPipeline {
         // Without a colour format: the depth-only pipeline of the shadow map (depth 0 nearest
         // the sun), instead of the reversed-Z view.
@@ -269,6 +283,7 @@ impl TerrainPass {
         });
         let template = [wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x3, offset: 0, shader_location: 0 }];
         let color_targets = [format.map(wgpu::ColorTargetState::from)];
+        let constants = [("CANOPY", if canopy { 1.0 } else { 0.0 })];
         let instance = wgpu::vertex_attr_array![1 => Float32x2, 2 => Uint32x2, 3 => Float32];
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("terrain"),
@@ -298,10 +313,12 @@ impl TerrainPass {
                 bias: Default::default(),
             }),
             multisample: wgpu::MultisampleState::default(),
+            // The canopy layer is compiled in only where a forest is on the map: llvmpipe runs
+            // both sides of a branch, so a uniform switch would cost every scene.
             fragment: format.is_some().then(|| wgpu::FragmentState {
                 module: &module,
                 entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
                 targets: &color_targets,
             }),
             multiview_mask: None,
@@ -318,6 +335,10 @@ impl TerrainPass {
         settings: &RenderDesc,
         size: (u32, u32),
     ) -> TerrainStats {
+        // The scattered forest's impostors fade out over the last fifth of its distance
+        // (`Renderer::prepare_forest`); the canopy fades in over the same band.
+        let fd = settings.forest_distance_m;
+        self.canopy.write_frame(queue, input.sun.direction().z, 0.8 * fd, fd);
         let aspect = f64::from(size.0) / f64::from(size.1);
         let frustum = Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, settings.draw_distance_m));
         self.view.upload(queue, terrain, input, &frustum, settings, &self.lods)

@@ -9,6 +9,7 @@ pub use far_switch::FarSwitch;
 use far_switch::FADE_FROM;
 use super::shaders::ShaderSet;
 use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
+use crate::lightfield::far_field::FarField;
 use crate::lightfield::{textures, LightFieldBake, LightFieldTextures};
 use crate::render::FrameInput;
 use crate::scenario::{ImpostorParams, TreeMode};
@@ -39,6 +40,8 @@ struct SpeciesUniforms {
     counts: [u32; 4],
     params: [f32; 4],
     lod: [f32; 4],
+    /// The crowns' silhouette area at view zenith cosine μ: x + y·μ + z·μ² (`FarField::area_fit`).
+    area: [f32; 4],
 }
 
 /// Which side of the distance crossfade a pipeline draws: keep in sync with `ROLE` in
@@ -117,6 +120,9 @@ struct SpeciesGpu {
     /// The model's bounding sphere (computed once: it walks every vertex).
     bounds: crate::forest::Bounds,
     lightfield: Option<(LightFieldTextures, LightFieldBake)>,
+    /// The light field's far-field statistics: the crowns' silhouette towards the sun, for the
+    /// stand's shade beyond the shadow maps.
+    far_field: Option<FarField>,
     uniforms: wgpu::Buffer,
     uniform_group: wgpu::BindGroup,
     /// All trees, or those before the far distance when the crossfade is on.
@@ -154,6 +160,8 @@ pub struct ForestPass {
     species_layout: wgpu::BindGroupLayout,
     format: wgpu::TextureFormat,
     pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
+    /// The depth pre-passes of the pipelines that draw cards, by the same key.
+    depth_pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
     /// Depth-only pipelines into the sun's shadow map, by mode.
     shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
     species: Vec<SpeciesGpu>,
@@ -193,6 +201,7 @@ impl ForestPass {
             species_layout,
             format,
             pipelines: HashMap::new(),
+            depth_pipelines: HashMap::new(),
             shadow_pipelines: HashMap::new(),
             species: Vec::new(),
             mode: scene.render.trees,
@@ -226,6 +235,7 @@ impl ForestPass {
             model: ModelBuffers::new(device, queue, &self.model_layout, &s.model),
             bounds: s.model.bounds(),
             lightfield: lightfield.map(|b| (LightFieldTextures::new(device, queue, &self.lightfield_layout, b), b.clone())),
+            far_field: lightfield.map(FarField::from_bake),
             uniforms,
             uniform_group,
             near: InstanceList::new(device, count),
@@ -262,6 +272,7 @@ impl ForestPass {
         forest_fade: (f64, f64),
     ) -> u64 {
         let eye = input.camera.position;
+        let sun_mu = input.sun.direction().z;
         let switch = FarSwitch::new(params, pixel_angle);
         let lod_on = self.pipelines.contains_key(&(self.far_mode, Role::Far)) && self.far_mode != self.mode;
         let mut near_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
@@ -296,8 +307,9 @@ impl ForestPass {
                 let u = SpeciesUniforms {
                     sphere: [b.center.x, b.center.y, b.center.z, b.radius],
                     counts: [bake.settings.layout.n, params.max_iterations, params.ray_steps, bake.settings.resolution],
-                    params: [params.tolerance as f32, params.hybrid_threshold as f32, pixel_angle as f32, 0.0],
+                    params: [params.tolerance as f32, params.hybrid_threshold as f32, pixel_angle as f32, s.far_field.map_or(0.0, |f| f.sun_area(sun_mu)) as f32],
                     lod: [switch.far_distance_m as f32, switch.metres_per_radius as f32, forest_fade.0 as f32, forest_fade.1 as f32],
+                    area: s.far_field.map_or([0.0; 4], |f| { let c = f.area_fit(); [c[0], c[1], c[2], 0.0] }),
                 };
                 queue.write_buffer(&s.uniforms, 0, bytemuck::bytes_of(&u));
             }
@@ -340,9 +352,13 @@ impl ForestPass {
             let far = s.crossfade.then_some((&s.far, (self.far_mode, Role::Far)));
             for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(far) {
                 if list.count > 0 {
+                    let card = pipelines::card_proxy(key.0, key.1, false);
+                    if card {
+                        pass.set_pipeline(&self.depth_pipelines[&key]);
+                        s.draw_list(&mut pass, list, false, 6);
+                    }
                     pass.set_pipeline(&self.pipelines[&key]);
-                    let vertices = if pipelines::card_proxy(key.0, key.1, false) { 6 } else { 36 };
-                    s.draw_list(&mut pass, list, false, vertices);
+                    s.draw_list(&mut pass, list, false, if card { 6 } else { 36 });
                     count(key.0, list.count);
                 }
             }

@@ -13,6 +13,7 @@ use std::sync::Arc;
 /// The forest's pipelines and the shaders they came from, kept while new ones are checked.
 pub struct ForestPipelines {
     pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
+    depth_pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
     shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
     shaders: Arc<ShaderSet>,
 }
@@ -28,6 +29,7 @@ impl ForestPass {
     pub fn rebuild_pipelines(&mut self, device: &wgpu::Device, shaders: Arc<ShaderSet>) -> ForestPipelines {
         let old = ForestPipelines {
             pipelines: std::mem::take(&mut self.pipelines),
+            depth_pipelines: std::mem::take(&mut self.depth_pipelines),
             shadow_pipelines: std::mem::take(&mut self.shadow_pipelines),
             shaders: std::mem::replace(&mut self.shaders, shaders),
         };
@@ -38,6 +40,7 @@ impl ForestPass {
     /// Puts back pipelines [`ForestPass::rebuild_pipelines`] replaced.
     pub fn restore_pipelines(&mut self, old: ForestPipelines) {
         self.pipelines = old.pipelines;
+        self.depth_pipelines = old.depth_pipelines;
         self.shadow_pipelines = old.shadow_pipelines;
         self.shaders = old.shaders;
     }
@@ -57,19 +60,23 @@ impl ForestPass {
         }
         for key in wanted {
             if !self.pipelines.contains_key(&key) {
-                let pipeline = self.pipeline(device, key.0, key.1, false);
+                let pipeline = self.pipeline(device, key.0, key.1, Variant::Colour);
                 self.pipelines.insert(key, pipeline);
+            }
+            if card_proxy(key.0, key.1, false) && !self.depth_pipelines.contains_key(&key) {
+                let pipeline = self.pipeline(device, key.0, key.1, Variant::CardDepth);
+                self.depth_pipelines.insert(key, pipeline);
             }
         }
         let caster = caster_mode(mode);
         if !self.shadow_pipelines.contains_key(&caster) {
-            let pipeline = self.pipeline(device, caster, Role::All, true);
+            let pipeline = self.pipeline(device, caster, Role::All, Variant::Shadow);
             self.shadow_pipelines.insert(caster, pipeline);
         }
     }
 
-    /// `shadow`: the depth-only variant drawn from the sun into the shadow map.
-    fn pipeline(&self, device: &wgpu::Device, mode: TreeMode, role: Role, shadow: bool) -> wgpu::RenderPipeline {
+    fn pipeline(&self, device: &wgpu::Device, mode: TreeMode, role: Role, variant: Variant) -> wgpu::RenderPipeline {
+        let shadow = variant == Variant::Shadow;
         let geometry = mode == TreeMode::Geometry;
         let name = if geometry { "tree_mesh" } else { "impostor" };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -96,15 +103,27 @@ impl ForestPass {
         let (vs, fs) = match (geometry, shadow) {
             (true, false) => ("vs_scene", "fs_scene"),
             (true, true) => ("vs_scene", "fs_shadow_mesh"),
-            (false, false) => if card { ("vs_card", "fs_card") } else { ("vs_main", "fs_main") },
+            (false, false) => match (card, variant) {
+                (true, Variant::CardDepth) => ("vs_card", "fs_card_depth"),
+                (true, _) => ("vs_card", "fs_card"),
+                (false, _) => ("vs_main", "fs_main"),
+            },
             // Impostors cast as billboards (see `caster_mode`).
             (false, true) => ("vs_shadow_card", "fs_shadow_card"),
         };
-        let targets: &[Option<wgpu::ColorTargetState>] = if shadow { &[] } else { &[Some(self.format.into())] };
-        let (depth_format, depth_compare) = if shadow {
-            (crate::render::shadow::SHADOW_FORMAT, wgpu::CompareFunction::Less)
-        } else {
-            (DEPTH_FORMAT, wgpu::CompareFunction::Greater)
+        // The depth pre-pass runs in the scene pass, so it has its colour target, unwritten.
+        let colour = wgpu::ColorTargetState {
+            write_mask: if variant == Variant::CardDepth { wgpu::ColorWrites::empty() } else { wgpu::ColorWrites::ALL },
+            ..self.format.into()
+        };
+        let colour_targets = [Some(colour)];
+        let targets: &[Option<wgpu::ColorTargetState>] = if shadow { &[] } else { &colour_targets };
+        // Reversed z in the scene: nearer is greater. A card's colour pass keeps only the depth
+        // its pre-pass wrote.
+        let (depth_format, depth_compare, depth_write) = match variant {
+            Variant::Shadow => (crate::render::shadow::SHADOW_FORMAT, wgpu::CompareFunction::Less, true),
+            Variant::Colour if card => (DEPTH_FORMAT, wgpu::CompareFunction::Equal, false),
+            _ => (DEPTH_FORMAT, wgpu::CompareFunction::Greater, true),
         };
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some(mode.name()),
@@ -115,7 +134,7 @@ impl ForestPass {
             primitive: wgpu::PrimitiveState { cull_mode: if geometry || card { None } else { Some(wgpu::Face::Front) }, ..Default::default() },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: depth_format,
-                depth_write_enabled: Some(true),
+                depth_write_enabled: Some(depth_write),
                 depth_compare: Some(depth_compare),
                 stencil: Default::default(),
                 bias: Default::default(),
@@ -126,6 +145,17 @@ impl ForestPass {
             cache: None,
         })
     }
+}
+
+/// What a pipeline draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Variant {
+    /// The trees' colour (for cards: after their depth pre-pass, where it left the nearest).
+    Colour,
+    /// A card's depth pre-pass: coverage only, no colour written.
+    CardDepth,
+    /// Depth only, from the sun into a shadow map.
+    Shadow,
 }
 
 /// How trees cast into the shadow maps when drawn in `mode`: meshes as meshes, and every

@@ -1,0 +1,219 @@
+//! The far forest on the GPU: the coverage map (`forest::canopy`) as a mipmapped texture and
+//! each coverage channel's far-field statistics (`lightfield::far_field`), which the terrain
+//! shader turns into a canopy layer beyond the impostors.
+
+use crate::forest::canopy::{channel_of, CoverageMap, CHANNELS};
+use crate::lightfield::far_field::FarField;
+use bytemuck::{Pod, Zeroable};
+use half::f16;
+use wgpu::util::DeviceExt;
+
+/// Keep in sync with `Canopy` in shaders/terrain.wgsl. Every vector holds one value per
+/// coverage channel, so that the shader mixes the channels with dot products.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable, PartialEq)]
+pub struct CanopyUniforms {
+    /// The silhouette area of a tree of height 1 at view zenith cosine μ is
+    /// area[0] + area[1]·μ + area[2]·μ² (`FarField::area_fit`).
+    pub area: [[f32; 4]; 3],
+    /// a(θ) / cos θ towards this frame's sun, and at 60° (the sky hemisphere's mean).
+    pub sun_depth: [f32; 4],
+    pub sky_depth: [f32; 4],
+    /// 1 / h² (0: no trees), h the root-mean-square tree height, metres; and h.
+    pub inv_height2: [f32; 4],
+    pub height: [f32; 4],
+    /// Bounding radius in tree heights.
+    pub radius: [f32; 4],
+    /// The crowns' mean sky visibility δ (Ao) and linear albedo.
+    pub occlusion: [f32; 4],
+    pub albedo: [[f32; 4]; 3],
+    /// x, y: the distances over which the impostors fade out and the canopy fades in.
+    pub fade: [f32; 4],
+}
+
+/// Each channel's statistics: the far fields of the species summed into it, weighted by
+/// their trees (`fields[k]` is species k's; `None`: it has no light field and adds nothing).
+/// Also returns each channel's far field, for the per-frame sun depth.
+pub fn canopy_uniforms(map: &CoverageMap, fields: &[Option<FarField>]) -> (CanopyUniforms, [Option<FarField>; CHANNELS]) {
+    let mut u = CanopyUniforms::zeroed();
+    let mut channel_fields = [None; CHANNELS];
+    for c in 0..CHANNELS {
+        let members: Vec<(FarField, f64)> = fields
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| channel_of(*k) == c)
+            .filter_map(|(k, f)| f.map(|f| (f, map.species_weight.get(k).copied().unwrap_or(0.0))))
+            .collect();
+        if members.is_empty() {
+            continue;
+        }
+        let f = FarField::mean(&members);
+        let fit = f.area_fit();
+        for (row, value) in u.area.iter_mut().zip(fit) {
+            row[c] = value;
+        }
+        u.sky_depth[c] = f.sun_area(0.5) as f32;
+        let (weight, trees): (f64, f64) = (0..fields.len())
+            .filter(|&k| channel_of(k) == c)
+            .map(|k| (map.species_weight.get(k).copied().unwrap_or(0.0), map.species_trees.get(k).copied().unwrap_or(0.0)))
+            .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+        let h = if trees > 0.0 { (weight / trees).sqrt() } else { 0.0 };
+        u.height[c] = h as f32;
+        u.inv_height2[c] = if h > 0.0 { (1.0 / (h * h)) as f32 } else { 0.0 };
+        u.radius[c] = f.radius;
+        u.occlusion[c] = f.occlusion;
+        for k in 0..3 {
+            u.albedo[k][c] = f.albedo[k];
+        }
+        channel_fields[c] = Some(f);
+    }
+    (u, channel_fields)
+}
+
+/// The canopy layer's GPU resources (group 1, bindings 4–6, of the terrain pass).
+pub struct CanopyLayer {
+    pub view: wgpu::TextureView,
+    pub sampler: wgpu::Sampler,
+    pub uniforms: wgpu::Buffer,
+    /// The statistics, for writing the sun and the fade each frame.
+    values: CanopyUniforms,
+    channel_fields: [Option<FarField>; CHANNELS],
+    /// Whether any tree is on the map (else the terrain shader leaves the layer out).
+    pub drawn: bool,
+    pub texture_bytes: u64,
+}
+
+impl CanopyLayer {
+    /// Uploads `map` with its mip chain and the channels' statistics.
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, map: &CoverageMap, fields: &[Option<FarField>]) -> Self {
+        let levels = mip_chain(map);
+        let size = wgpu::Extent3d { width: map.width as u32, height: map.height as u32, depth_or_array_layers: 1 };
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("canopy coverage"),
+            size,
+            mip_level_count: levels.len() as u32,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba16Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        for (level, (w, h, texels)) in levels.iter().enumerate() {
+            let halves: Vec<u16> = texels.iter().flat_map(|t| t.map(|v| f16::from_f32(v).to_bits())).collect();
+            queue.write_texture(
+                wgpu::TexelCopyTextureInfo { texture: &texture, mip_level: level as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+                bytemuck::cast_slice(&halves),
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(8 * *w as u32), rows_per_image: None },
+                wgpu::Extent3d { width: *w as u32, height: *h as u32, depth_or_array_layers: 1 },
+            );
+        }
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("canopy coverage"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
+        });
+        let (values, channel_fields) = canopy_uniforms(map, fields);
+        for (c, f) in channel_fields.iter().enumerate().filter(|(c, _)| values.height[*c] > 0.0) {
+            let f = f.expect("a channel with trees has statistics");
+            tracing::info!(
+                "far forest channel {c}: crown albedo ({:.3}, {:.3}, {:.3}), sky visibility {:.2}, silhouette {:.3} (from above) to {:.3} (from the side) tree heights², trees {:.1} m tall",
+                f.albedo[0], f.albedo[1], f.albedo[2], f.occlusion, f.area_by_zenith[0], f.area_by_zenith[9], values.height[c]
+            );
+        }
+        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("canopy"),
+            contents: bytemuck::bytes_of(&values),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        let drawn = map.density.iter().any(|d| d.iter().any(|&v| v > 0.0)) && values.height.iter().any(|&h| h > 0.0);
+        CanopyLayer { texture_bytes: crate::gpu::texture_bytes(&texture), view: texture.create_view(&Default::default()), sampler, uniforms, values, channel_fields, drawn }
+    }
+
+    /// Sets the frame's sun (zenith cosine `sun_mu`) and where the impostors fade out (from,
+    /// to, metres from the eye): the canopy fades in across the same band, so that the forest
+    /// hands over instead of ending.
+    pub fn write_frame(&mut self, queue: &wgpu::Queue, sun_mu: f64, from_m: f64, to_m: f64) {
+        let mut v = self.values;
+        v.fade = [from_m as f32, to_m as f32, 0.0, 0.0];
+        for (c, f) in self.channel_fields.iter().enumerate() {
+            v.sun_depth[c] = f.map_or(0.0, |f| f.sun_area(sun_mu) as f32);
+        }
+        if v != self.values {
+            self.values = v;
+            queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&self.values));
+        }
+    }
+}
+
+/// The map's levels: level 0, then each a box filter of the one before (density averages,
+/// so the mean over any area stays), down to 1×1.
+fn mip_chain(map: &CoverageMap) -> Vec<(usize, usize, Vec<[f32; CHANNELS]>)> {
+    let mut levels = vec![(map.width, map.height, map.density.clone())];
+    while let Some((w, h, prev)) = levels.last().filter(|(w, h, _)| *w > 1 || *h > 1) {
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let mut next = vec![[0.0f32; CHANNELS]; nw * nh];
+        for j in 0..nh {
+            for i in 0..nw {
+                let mut sum = [0.0f32; CHANNELS];
+                let mut n = 0.0;
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let (x, y) = (2 * i + dx, 2 * j + dy);
+                    if x < *w && y < *h {
+                        for c in 0..CHANNELS {
+                            sum[c] += prev[y * w + x][c];
+                        }
+                        n += 1.0;
+                    }
+                }
+                next[j * nw + i] = sum.map(|s| s / n);
+            }
+        }
+        levels.push((nw, nh, next));
+    }
+    levels
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec2;
+
+    fn map(w: usize, h: usize, value: impl Fn(usize, usize) -> f32) -> CoverageMap {
+        CoverageMap {
+            width: w,
+            height: h,
+            origin: DVec2::ZERO,
+            texel_m: DVec2::splat(32.0),
+            density: (0..w * h).map(|k| [value(k % w, k / w), 0.0, 0.0, 0.0]).collect(),
+            species_weight: vec![400.0, 0.0],
+            species_trees: vec![1.0, 0.0],
+            counted: true,
+        }
+    }
+
+    #[test]
+    fn the_mip_chain_keeps_the_mean_density_to_one_texel() {
+        let m = map(8, 4, |i, j| (i * 3 + j) as f32);
+        let levels = mip_chain(&m);
+        assert_eq!(levels.iter().map(|l| (l.0, l.1)).collect::<Vec<_>>(), vec![(8, 4), (4, 2), (2, 1), (1, 1)]);
+        let mean = |t: &[[f32; 4]]| t.iter().map(|v| v[0]).sum::<f32>() / t.len() as f32;
+        for l in &levels {
+            assert!((mean(&l.2) - mean(&m.density)).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn channels_take_their_species_statistics_and_their_mean_height() {
+        let f = FarField { area_by_zenith: [0.25; 10], albedo: [0.05, 0.08, 0.03], occlusion: 0.7, radius: 0.55 };
+        let (u, fields) = canopy_uniforms(&map(1, 1, |_, _| 1.0), &[Some(f), None]);
+        assert!((u.area[0][0] - 0.25).abs() < 1e-5 && u.area[1][0].abs() < 1e-5 && u.area[2][0].abs() < 1e-5);
+        assert_eq!([u.albedo[0][0], u.albedo[1][0], u.albedo[2][0], u.occlusion[0]], [0.05, 0.08, 0.03, 0.7]);
+        assert!((u.sky_depth[0] - 0.5).abs() < 1e-6);
+        // 400 m² of squared height for one tree: 20 m tall.
+        assert_eq!((u.radius[0], u.height[0], u.inv_height2[0]), (0.55, 20.0, 1.0 / 400.0));
+        assert_eq!((u.height[1], u.albedo[0][1]), (0.0, 0.0));
+        assert!(fields[0].is_some() && fields[1].is_none());
+    }
+}
