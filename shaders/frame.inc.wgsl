@@ -170,13 +170,19 @@ fn forest_radiance(albedo: vec3<f32>, occlusion: f32, path: f32, v_dot_l: f32, g
     let transmittance = exp(-max(frame.tree_light.x, 0.0) * max(path, 0.0));
     // clamp: a dot product of unit vectors can exceed 1 by rounding, where acos is NaN.
     let hot_spot = 1.0 - frame.tree_light.y * (1.0 - exp(-frame.tree_light.z * acos(clamp(v_dot_l, -1.0, 1.0))));
+    return lit_crown(albedo, occlusion, transmittance * hot_spot, ground_nz, depth_m, spacing_m, visibility);
+}
+
+// `forest_radiance` with the sun's transmittance through the crown times the hot spot given
+// (`sun_factor`): the far forest finds both from statistics.
+fn lit_crown(albedo: vec3<f32>, occlusion: f32, sun_factor: f32, ground_nz: f32, depth_m: f32, spacing_m: f32, visibility: f32) -> vec3<f32> {
     var neighbours = 1.0;
     if (spacing_m >= 0.0) {
         let d = max(depth_m, 0.0);
         neighbours = 1.0 / (1.0 + d * d / max(spacing_m * spacing_m, 1e-12));
     }
     let slope = 0.5 * (1.0 + clamp(ground_nz, -1.0, 1.0));
-    let sun = frame.sun_irradiance.rgb * (transmittance * hot_spot * visibility);
+    let sun = frame.sun_irradiance.rgb * (sun_factor * visibility);
     let sky = frame.sky_irradiance.rgb * (occlusion * neighbours * slope);
     return albedo * (sun + sky) / 3.14159265;
 }

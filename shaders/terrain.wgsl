@@ -39,10 +39,13 @@ struct Canopy {
     albedo: array<vec4<f32>, 3>,
     // x, y: distances over which the impostors fade out and the canopy fades in.
     fade: vec4<f32>,
+    // The density a texel value of 1 stands for: texels hold √(density / scale).
+    density_scale: vec4<f32>,
 };
 
 // Per coverage channel, Σ h² of the scattered trees per m² of ground, box-filtered and
-// mipmapped over the heightmap's rectangle (src/forest/canopy.rs).
+// mipmapped over the heightmap's rectangle (src/forest/canopy.rs), stored as
+// √(density / density_scale) in 8 bits.
 @group(1) @binding(4) var canopy_density: texture_2d<f32>;
 @group(1) @binding(5) var canopy_sampler: sampler;
 @group(1) @binding(6) var<uniform> canopy: Canopy;
@@ -116,7 +119,8 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 //   their own crown's transmittance averaged over the visible side: the (1 + v·l) / 2 of it
 //   that faces the sun is lit directly, the rest through the crown's radius.
 fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>) -> vec3<f32> {
-    let d = textureSample(canopy_density, canopy_sampler, in.canopy_uv);
+    let e = textureSample(canopy_density, canopy_sampler, in.canopy_uv);
+    let d = e * e * canopy.density_scale;
     let dist = length(in.rel_pos);
     let to_eye = -in.rel_pos / max(dist, 1e-3);
     let w = canopy_weight(dist, canopy.fade.xy);
@@ -130,6 +134,7 @@ fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f
     let tau_l = dot(d, canopy.sun_depth);
     let t_v = exp(-tau_v);
     let v_dot_l = clamp(dot(to_eye, l), -1.0, 1.0);
+    // The hot spot's correlation, exp(-a2·γ): also forest_radiance's hot spot term.
     let correlation = exp(-frame.tree_light.z * acos(v_dot_l));
     let floor_lit = map.x * mix(mix(exp(-tau_l), 1.0, correlation), 1.0, map.y);
     let sun = frame.sun_irradiance.rgb * (max(dot(n, l), 0.0) * floor_lit);
@@ -140,13 +145,13 @@ fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f
     let crown_albedo = vec3<f32>(dot(share, canopy.albedo[0]), dot(share, canopy.albedo[1]), dot(share, canopy.albedo[2]));
     let radius = dot(share, canopy.radius);
     let height = dot(share, canopy.height);
-    let tau = max(frame.tree_light.x, 1e-6);
+    let tau = max(frame.tree_light.x, 0.0);
     let facing = 0.5 * (1.0 + v_dot_l);
     let own = facing + (1.0 - facing) * exp(-tau * 2.0 * radius);
-    let path = -log(max(own, 1e-6)) / tau;
+    let hot_spot = 1.0 - frame.tree_light.y * (1.0 - correlation);
     let spacing = inverseSqrt(max(dot(d, canopy.inv_height2), 1e-8));
     let stats = stand_statistics(tau_v, tau_l, correlation);
-    let crowns = forest_radiance(crown_albedo, dot(share, canopy.occlusion), path, v_dot_l, n.z, stats.y * height, spacing, stats.x);
+    let crowns = lit_crown(crown_albedo, dot(share, canopy.occlusion), own * hot_spot, n.z, stats.y * height, spacing, stats.x);
     return mix(floor, crowns, w * (1.0 - t_v));
 }
 

@@ -5,7 +5,6 @@
 use crate::forest::canopy::{channel_of, CoverageMap, CHANNELS};
 use crate::lightfield::far_field::FarField;
 use bytemuck::{Pod, Zeroable};
-use half::f16;
 use wgpu::util::DeviceExt;
 
 /// Keep in sync with `Canopy` in shaders/terrain.wgsl. Every vector holds one value per
@@ -29,6 +28,8 @@ pub struct CanopyUniforms {
     pub albedo: [[f32; 4]; 3],
     /// x, y: the distances over which the impostors fade out and the canopy fades in.
     pub fade: [f32; 4],
+    /// The density a texel value of 1 stands for (texels store √(density / scale)).
+    pub density_scale: [f32; 4],
 }
 
 /// Each channel's statistics: the far fields of the species summed into it, weighted by
@@ -87,6 +88,7 @@ impl CanopyLayer {
     /// Uploads `map` with its mip chain and the channels' statistics.
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, map: &CoverageMap, fields: &[Option<FarField>]) -> Self {
         let levels = mip_chain(map);
+        let scale = density_scale(map);
         let size = wgpu::Extent3d { width: map.width as u32, height: map.height as u32, depth_or_array_layers: 1 };
         let texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("canopy coverage"),
@@ -94,16 +96,16 @@ impl CanopyLayer {
             mip_level_count: levels.len() as u32,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba16Float,
+            format: wgpu::TextureFormat::Rgba8Unorm,
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
         for (level, (w, h, texels)) in levels.iter().enumerate() {
-            let halves: Vec<u16> = texels.iter().flat_map(|t| t.map(|v| f16::from_f32(v).to_bits())).collect();
+            let bytes: Vec<u8> = texels.iter().flat_map(|t| encode(t, &scale)).collect();
             queue.write_texture(
                 wgpu::TexelCopyTextureInfo { texture: &texture, mip_level: level as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-                bytemuck::cast_slice(&halves),
-                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(8 * *w as u32), rows_per_image: None },
+                &bytes,
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * *w as u32), rows_per_image: None },
                 wgpu::Extent3d { width: *w as u32, height: *h as u32, depth_or_array_layers: 1 },
             );
         }
@@ -114,7 +116,8 @@ impl CanopyLayer {
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
-        let (values, channel_fields) = canopy_uniforms(map, fields);
+        let (mut values, channel_fields) = canopy_uniforms(map, fields);
+        values.density_scale = scale;
         for (c, f) in channel_fields.iter().enumerate().filter(|(c, _)| values.height[*c] > 0.0) {
             let f = f.expect("a channel with trees has statistics");
             tracing::info!(
@@ -145,6 +148,21 @@ impl CanopyLayer {
             queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&self.values));
         }
     }
+}
+
+/// Each channel's largest density (1 where it has none): the texture stores density / scale.
+fn density_scale(map: &CoverageMap) -> [f32; CHANNELS] {
+    std::array::from_fn(|c| {
+        let most = map.density.iter().map(|d| d[c]).fold(0.0f32, f32::max);
+        if most > 0.0 { most } else { 1.0 }
+    })
+}
+
+/// A texel as 8-bit square roots of its densities over the channels' scales: the sampler
+/// filters 8-bit texels fastest on llvmpipe, and the square root keeps sparse stands (a
+/// hundredth of the densest) at 26 levels instead of 3.
+fn encode(texel: &[f32; CHANNELS], scale: &[f32; CHANNELS]) -> [u8; CHANNELS] {
+    std::array::from_fn(|c| ((texel[c] / scale[c]).clamp(0.0, 1.0).sqrt() * 255.0).round() as u8)
 }
 
 /// The map's levels: level 0, then each a box filter of the one before (density averages,
@@ -201,6 +219,19 @@ mod tests {
         let mean = |t: &[[f32; 4]]| t.iter().map(|v| v[0]).sum::<f32>() / t.len() as f32;
         for l in &levels {
             assert!((mean(&l.2) - mean(&m.density)).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn texels_decode_to_their_density_within_a_level() {
+        let m = map(4, 1, |i, _| [0.0, 0.3, 3.0, 30.0][i]);
+        let scale = density_scale(&m);
+        assert_eq!(scale, [30.0, 1.0, 1.0, 1.0]);
+        for t in &m.density {
+            let e = encode(t, &scale)[0];
+            let back = (f32::from(e) / 255.0).powi(2) * scale[0];
+            let step = 2.0 * (t[0] / 30.0).sqrt().max(1.0 / 255.0) / 255.0 * 30.0;
+            assert!((back - t[0]).abs() <= step, "{} decodes to {back}", t[0]);
         }
     }
 
