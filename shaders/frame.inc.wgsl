@@ -49,8 +49,8 @@ fn sun_visibility(rel: vec3<f32>) -> f32 {
     return map_visibility(rel).x;
 }
 
-// The shadow maps at `rel`: x the sun's visibility (as `sun_visibility`), y how much the maps
-// hold the point (1 inside, fading to 0 past the far cascade or without shadows).
+// The shadow maps at `rel`: x the sun's visibility (as `sun_visibility`), y whether they hold
+// the shade between trees there (1 in the near cascade, 0 beyond it or without shadows).
 fn map_visibility(rel: vec3<f32>) -> vec2<f32> {
     if (frame.shadow.x < 0.5) {
         return vec2<f32>(1.0, 0.0);
@@ -70,29 +70,21 @@ fn map_visibility(rel: vec3<f32>) -> vec2<f32> {
     let lit = filtered_shadow(p, layer, select(frame.shadow.w, frame.shadow.y, use_near));
     // Past the far cascade's region, shadows fade out.
     let far_share = region_share(p_far.xy, frame.shadow_far_region);
-    return select(vec2<f32>(mix(1.0, lit, far_share), far_share), vec2<f32>(lit, 1.0), use_near);
+    // The far map's texels (metres across, with a bias of three) hold the ground's and the
+    // crowns' large shadows but not the neighbours' shade between trees: only the near
+    // cascade counts as holding a point's shadows (y).
+    return select(vec2<f32>(mix(1.0, lit, far_share), 0.0), vec2<f32>(lit, 1.0), use_near);
 }
 
-// The sun's expected visibility at a crown point `depth_m` below the tops of a stand of trees
-// `height_m` tall, `spacing_m` apart (< 0: a tree alone), whose crowns have optical depth
-// `sun_area` towards the sun per (height / spacing)² (a(θ_l) / cos θ_l, from the light
-// field's views): the Boolean model's gap fraction over the part of the neighbours' crowns
-// above the point, exp(-a(θ_l) / cos θ_l · (h / s)² · δ / h) (Nilson 1971; Bruneton & Neyret
-// 2012, sec. 4). The far forest's canopy layer shades its crowns by the same rule.
-fn stand_shade(depth_m: f32, spacing_m: f32, height_m: f32, sun_area: f32) -> f32 {
-    if (spacing_m <= 0.0) {
-        return 1.0;
-    }
-    return exp(-sun_area * height_m * max(depth_m, 0.0) / (spacing_m * spacing_m));
-}
-
-// A stand seen from far, by its crowns' optical depths along the view (tau_v) and towards
-// the sun (tau_l), each a(θ) / cos θ · (h / s)²: the crown points the eye sees lie at depths δ
-// below the tops distributed as the view's gap fraction falls, p(δ) ∝ exp(-τ_v·δ/h) on
-// [0, h]. Averaged over them: x, the sun's share through the neighbours, E[exp(-τ_l·δ/h)]
-// (`stand_shade` at each δ), τ_v/(τ_v+τ_l) for a deep canopy and the whole-crown mean for a
-// sparse one, all of it in the hot spot (`correlation` 1), where the eye sees what the sun
-// lights; y, their mean depth as a fraction of h, for the neighbours' share of the sky.
+// A stand seen from afar, by its crowns' optical depths along the view (tau_v) and towards
+// the sun (tau_l), each a(θ) / cos θ · (h / s)² (h the trees' height, s their spacing): the
+// crown points the eye sees lie at depths δ below the tops distributed as the view's gap
+// fraction falls, p(δ) ∝ exp(-τ_v·δ/h) on [0, h], and the sun reaches depth δ through the
+// neighbours with the gap fraction exp(-τ_l·δ/h) (the Boolean model; Nilson 1971, Bruneton &
+// Neyret 2012, sec. 4). Averaged over them: x, the sun's share, τ_v/(τ_v+τ_l) for a deep
+// canopy and the whole crown's mean for a sparse one, all of it in the hot spot
+// (`correlation` 1), where the eye sees what the sun lights; y, their mean depth as a fraction
+// of h, for the neighbours' share of the sky.
 fn stand_statistics(tau_v: f32, tau_l: f32, correlation: f32) -> vec2<f32> {
     let v = max(tau_v, 1e-4);
     let l = max(tau_l, 0.0);
@@ -111,13 +103,6 @@ fn canopy_weight(distance_m: f32, fade: vec2<f32>) -> f32 {
     return clamp((distance_m - fade.x) / max(fade.y - fade.x, 1e-3), 0.0, 1.0);
 }
 
-// The sun's visibility at a tree point: the shadow maps where they hold it, the stand's
-// expected shade (`stand_shade`) where they do not (beyond them no neighbour casts), blended
-// across the maps' fading edge. `rel` is where the sun's ray enters the crown.
-fn tree_sun_visibility(rel: vec3<f32>, depth_m: f32, spacing_m: f32, height_m: f32, sun_area: f32) -> f32 {
-    let map = map_visibility(rel);
-    return map.x * mix(stand_shade(depth_m, spacing_m, height_m, sun_area), 1.0, map.y);
-}
 
 // Interleaved gradient noise (as `dither`) on the far map's texel grid at clip point p.
 fn texel_noise(p: vec2<f32>) -> f32 {

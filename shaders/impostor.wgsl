@@ -536,7 +536,7 @@ fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = rel + frame.sun_dir.xyz * (path * in.radius / species.sphere.w + 0.05 * in.radius);
     let height = in.radius / species.sphere.w;
-    let lit = stand_lighting(in.tree.x - rel.z, in.tree.y, height, entry, -normalize(rel), length(in.centre));
+    let lit = stand_lighting(in.tree.x - rel.z, in.tree.y, height, entry, -normalize(rel));
     let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, lit.y, in.tree.y, lit.x);
     var out: Shaded;
     out.colour = vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);

@@ -26,7 +26,7 @@ struct Species {
     counts: vec4<u32>,
     // x: iteration tolerance, y: hybrid threshold, z: radians per pixel, w: the crowns'
     // optical depth towards the sun per (tree height / spacing)², a(θ_l) / cos θ_l (see
-    // `tree_sun_visibility`).
+    // `stand_lighting`).
     params: vec4<f32>,
     // x: the far distance (metres); y: metres of distance per metre of bounding radius at
     // which a tree is too small on screen for the near mode (see `crossfade_discards`);
@@ -110,21 +110,21 @@ fn view_light_path(p: vec3<f32>, v: u32, lod: f32) -> vec2<f32> {
 }
 
 // The sun's visibility (x) and the depth below the tops for the sky's share (y, metres) of a
-// tree point `depth_m` below the top of a tree `height_m` tall in a stand `spacing_m` apart,
-// whose sun ray enters the crown at `entry`, seen along `to_eye` from a tree `distance_m`
-// away: the point's own (`tree_sun_visibility`) before the forest's fade band, converging
-// across it to the stand's statistics that the terrain's canopy layer draws beyond
-// (`stand_statistics`), so that the mean colour does not step where the trees hand over.
-fn stand_lighting(depth_m: f32, spacing_m: f32, height_m: f32, entry: vec3<f32>, to_eye: vec3<f32>, distance_m: f32) -> vec2<f32> {
-    let own = vec2<f32>(tree_sun_visibility(entry, depth_m, spacing_m, height_m, species.params.w), depth_m);
-    if (spacing_m <= 0.0 || species.lod.w <= 0.0) {
-        return own;
+// tree point `depth_m` below the top of a tree `height_m` tall in a stand `spacing_m` apart
+// (< 0: a tree alone), whose sun ray enters the crown at `entry`, seen along `to_eye`. The near
+// shadow cascade holds the neighbours' shade: there the point's own. Beyond it (the far map's
+// texels are metres across) the stand's expected shade and depth over the crown points the
+// eye sees (`stand_statistics`), which the terrain's canopy layer draws past the trees, so that
+// near and far read the same statistics; the far map's large shadows (hills) still apply.
+fn stand_lighting(depth_m: f32, spacing_m: f32, height_m: f32, entry: vec3<f32>, to_eye: vec3<f32>) -> vec2<f32> {
+    let map = map_visibility(entry);
+    if (spacing_m <= 0.0) {
+        return vec2<f32>(map.x, depth_m);
     }
-    let w = canopy_weight(distance_m, species.lod.zw);
     let per_stand = height_m * height_m / (spacing_m * spacing_m);
     let mu = clamp(to_eye.z, 0.0, 1.0);
     let tau_v = max(species.area.x + mu * (species.area.y + mu * species.area.z), 0.0) / max(mu, 0.05) * per_stand;
     let correlation = exp(-frame.tree_light.z * acos(clamp(dot(to_eye, frame.sun_dir.xyz), -1.0, 1.0)));
     let stats = stand_statistics(tau_v, species.params.w * per_stand, correlation);
-    return mix(own, vec2<f32>(stats.x, stats.y * height_m), w);
+    return vec2<f32>(map.x * mix(stats.x, 1.0, map.y), mix(stats.y * height_m, depth_m, map.y));
 }

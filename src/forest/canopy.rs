@@ -200,16 +200,7 @@ mod tests {
     }
 
     fn layer(species: usize, per_ha: f64) -> ScatterLayer {
-        ScatterLayer {
-            species,
-            density_per_m2: per_ha / 10_000.0,
-            slope_deg: (0.0, 90.0),
-            altitude_m: (-1e4, 1e4),
-            mask: None,
-            height_m: 20.0,
-            height_variation: 0.2,
-            seed: 3,
-        }
+        ScatterLayer::uniform_for_tests(species, per_ha, 3)
     }
 
     #[test]

@@ -171,6 +171,24 @@ pub fn expected_count(layers: &[ScatterLayer], lo: DVec2, hi: DVec2) -> f64 {
 }
 
 #[cfg(test)]
+impl ScatterLayer {
+    /// A test layer of species `species`: `per_ha` trees/ha of 20 m ± 20 % on any slope and
+    /// altitude.
+    pub(crate) fn uniform_for_tests(species: usize, per_ha: f64, seed: u64) -> Self {
+        ScatterLayer {
+            species,
+            density_per_m2: per_ha / 10_000.0,
+            slope_deg: (0.0, 90.0),
+            altitude_m: (-1e4, 1e4),
+            mask: None,
+            height_m: 20.0,
+            height_variation: 0.2,
+            seed,
+        }
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
@@ -179,16 +197,7 @@ mod tests {
     }
 
     fn layer(per_ha: f64) -> ScatterLayer {
-        ScatterLayer {
-            species: 0,
-            density_per_m2: per_ha / 10_000.0,
-            slope_deg: (0.0, 90.0),
-            altitude_m: (-1e4, 1e4),
-            mask: None,
-            height_m: 20.0,
-            height_variation: 0.2,
-            seed: 7,
-        }
+        ScatterLayer::uniform_for_tests(0, per_ha, 7)
     }
 
     #[test]
