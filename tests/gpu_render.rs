@@ -480,3 +480,61 @@ fn the_far_forest_lies_where_the_scatter_puts_trees_and_nowhere_else() {
     assert!((forest_west - ground_west).abs() <= 0.5, "no trees west: {forest_west:.2} against bare ground {ground_west:.2}");
     assert!(forest_east < 0.95 * ground_east, "the canopy east ({forest_east:.1}) is darker than bare ground ({ground_east:.1})");
 }
+
+/// The mean reflectance π·L / E of everything in view of `scene` from straight above, 250 m
+/// over flat ground at 100 m, at noon with the sun 70° high: the output decoded from sRGB and
+/// un-tone-mapped to radiance, its luminance averaged over the image, against the luminance of
+/// the sun's and the sky's irradiance on the ground.
+fn reflectance_from_above(scene: &Scene) -> f64 {
+    let sun = SunPosition { azimuth_deg: 180.0, elevation_deg: 70.0 };
+    let camera = CameraPose { position: DVec3::new(3_000.0, 3_000.0, 350.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
+    let img = render(scene, &input(camera, sun));
+    let exposure = f64::from(lighting::BASE_EXPOSURE) * scene.render.exposure;
+    let decode = |v: u8| {
+        let c = f64::from(v) / 255.0;
+        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
+        -(1.0 - linear.min(0.999)).ln() / exposure
+    };
+    let luminance = |c: [f64; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+    let radiance: f64 = img.pixels().map(|p| luminance([decode(p[0]), decode(p[1]), decode(p[2])])).sum::<f64>() / f64::from(SIZE.0 * SIZE.1);
+    let light = lighting::lighting(&sun);
+    let e = light.sun_irradiance * light.sun_dir.z + light.sky_irradiance;
+    std::f64::consts::PI * radiance / luminance([f64::from(e.x), f64::from(e.y), f64::from(e.z)])
+}
+
+#[test]
+fn a_dense_stand_of_each_demo_species_reflects_like_a_forest_near_and_far() {
+    // The demo's species, each in a stand of 300 trees/ha on flat ground, haze off.
+    let demo = demo_scene();
+    let hm = Heightmap::from_rows_north_first(2, 2, &[100.0; 4], DVec2::ZERO, DVec2::splat(6_000.0));
+    let mut scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun_at(180.0, 70.0), demo.render.clone());
+    scene.species = demo.species.clone();
+    scene.render.visibility_m = 1.0e7;
+    scene.render.forest_distance_m = 1_500.0;
+    let mut figures = Vec::new();
+    for (k, species) in demo.species.iter().enumerate() {
+        let mut layer = sylva::forest::scatter::ScatterLayer {
+            species: k,
+            density_per_m2: 0.03,
+            slope_deg: (0.0, 90.0),
+            altitude_m: (0.0, 1_000.0),
+            mask: None,
+            height_m: demo.forest.iter().find(|l| l.species == k).map_or(20.0, |l| l.height_m),
+            height_variation: 0.2,
+            seed: 9,
+        };
+        layer.seed += k as u64;
+        scene.forest = vec![layer];
+        // Near: every tree in view an impostor under the near shadow cascade; far: every tree
+        // beyond the impostors' reach, drawn by the terrain's canopy layer.
+        scene.render.forest_distance_m = 1_500.0;
+        let near = reflectance_from_above(&scene);
+        scene.render.forest_distance_m = 1.0;
+        let far = reflectance_from_above(&scene);
+        eprintln!("{}: reflectance from above at noon, 300 trees/ha: impostors {near:.4}, canopy layer {far:.4}", species.name);
+        figures.push((species.name.clone(), near, far));
+    }
+    for (name, near, far) in figures {
+        assert!((0.02..=0.10).contains(&near) && (0.02..=0.10).contains(&far), "{name}: impostors {near:.4}, canopy {far:.4}: a forest lies between 0.02 and 0.10");
+    }
+}
