@@ -538,3 +538,22 @@ fn a_dense_stand_of_each_demo_species_reflects_like_a_forest_near_and_far() {
         assert!((0.02..=0.10).contains(&near) && (0.02..=0.10).contains(&far), "{name}: impostors {near:.4}, canopy {far:.4}: a forest lies between 0.02 and 0.10");
     }
 }
+
+#[test]
+fn a_recording_starts_with_the_whole_forest_of_its_first_view() {
+    // From 1,000 m over the dense stand the view holds some 250 tiles of trees, four times the
+    // 64 a frame may make: without streaming them first, frame 0 would show a quarter.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/views/dense_1000m.ron");
+    let mut scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
+    scene.bake.resolution = 64;
+    let out = out_dir().join("first-frame");
+    let opts = sylva::app::fly::FlyOptions { out_dir: out.clone(), frames: Some(4), size: Some(SIZE), write_png: true, progress: false, trees: None };
+    let report = sylva::app::fly::fly(gpu(), &scene, &lightfields(&scene), &opts).unwrap();
+    // The camera holds still: frame 3, with every tile long made, is the settled view.
+    let first = image::open(out.join("frame_00000.png")).unwrap().to_rgba8();
+    let settled = image::open(out.join("frame_00003.png")).unwrap().to_rgba8();
+    let (d, _) = diff(&first, &settled);
+    let mean = d.iter().map(|&v| f64::from(v)).sum::<f64>() / d.len() as f64;
+    assert!(mean < 0.25, "frame 0 differs from the settled frame 3 by {mean:.3} levels on average");
+    assert_eq!(report.frames[0].trees_drawn, report.frames[3].trees_drawn, "trees drawn in frames 0 and 3");
+}

@@ -184,6 +184,12 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         indicatif::ProgressBar::hidden()
     };
     let mut frames = Vec::with_capacity(frame_count as usize);
+    // The recording starts with the first view's forest whole, as a simulator's start-up
+    // would: the per-frame limit on new tiles keeps a flight free of hitches, but a first
+    // frame made under it would show only the nearest 64 tiles.
+    if frame_count > 0 {
+        flight.renderer.stream_forest_now(scene, &scene.frame_input(0));
+    }
     for k in 0..frame_count {
         let record = flight.frame(k).record;
         if record.over_budget {
