@@ -117,7 +117,7 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 // - The crowns, lit by `forest_radiance` as the impostors are, with the species' mean albedo
 //   and δ from their light fields, the neighbours' shade and depth of `stand_statistics`, and
 //   their own crown's transmittance averaged over the visible side: the (1 + v·l) / 2 of it
-//   that faces the sun is lit directly, the rest through the crown's radius.
+//   that faces the sun is lit directly, the rest through the crown's diameter (2r).
 fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>) -> vec3<f32> {
     let e = textureSample(canopy_density, canopy_sampler, in.canopy_uv);
     let d = e * e * canopy.density_scale;

@@ -93,8 +93,9 @@ impl FarField {
         solve3(m, r).map(|c| c as f32)
     }
 
-    /// Silhouette area at zenith cosine `mu`, interpolated between the 10° bins (as
-    /// `silhouette_area` in terrain.wgsl).
+    /// Silhouette area at zenith cosine `mu`, interpolated between the 10° bins: the sun's,
+    /// found once a frame on the CPU (the shaders evaluate the view's per pixel from
+    /// [`FarField::area_fit`]).
     pub fn area_at(&self, mu: f64) -> f64 {
         let x = (mu.clamp(0.0, 1.0).acos().to_degrees() / 10.0).clamp(0.0, 9.0);
         let i = (x as usize).min(ZENITH_BINS - 2);
