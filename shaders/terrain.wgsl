@@ -130,7 +130,8 @@ fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f
     // Nilson 1971).
     let mu = clamp(to_eye.z, 0.0, 1.0);
     let seen = d * max(canopy.area[0] + mu * (canopy.area[1] + mu * canopy.area[2]), vec4<f32>(0.0));
-    let tau_v = (seen.x + seen.y + seen.z + seen.w) / max(mu, 0.05);
+    let seen_total = seen.x + seen.y + seen.z + seen.w;
+    let tau_v = seen_total / max(mu, 0.05);
     let tau_l = dot(d, canopy.sun_depth);
     let t_v = exp(-tau_v);
     let v_dot_l = clamp(dot(to_eye, l), -1.0, 1.0);
@@ -141,7 +142,7 @@ fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f
     let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth)));
     let floor = albedo * (sun + sky) / PI;
     // The crowns the eye sees, the channels in proportion to their visible area.
-    let share = seen / max(seen.x + seen.y + seen.z + seen.w, 1e-12);
+    let share = seen / max(seen_total, 1e-12);
     let crown_albedo = vec3<f32>(dot(share, canopy.albedo[0]), dot(share, canopy.albedo[1]), dot(share, canopy.albedo[2]));
     let radius = dot(share, canopy.radius);
     let height = dot(share, canopy.height);

@@ -50,9 +50,14 @@ pub struct CoverageMap {
 }
 
 impl CoverageMap {
-    /// A map of no trees (a scene without a scattered forest).
+    /// A map of no trees (a scene without a scattered forest): one texel over the whole
+    /// heightmap, since nothing varies.
     pub fn empty(hm: &Heightmap, species_count: usize) -> Self {
-        let (width, height, texel_m) = grid(hm);
+        Self::zeros(hm, species_count, (1, 1, hm.size().max(DVec2::splat(1e-3))))
+    }
+
+    /// A map of `grid` (texels east, north, their size) holding no trees yet.
+    fn zeros(hm: &Heightmap, species_count: usize, (width, height, texel_m): (usize, usize, DVec2)) -> Self {
         CoverageMap { width, height, origin: hm.origin, texel_m, density: vec![[0.0; CHANNELS]; width * height], species_weight: vec![0.0; species_count], species_trees: vec![0.0; species_count], counted: true }
     }
 
@@ -82,7 +87,7 @@ impl CoverageMap {
     }
 
     fn build_counting_at_most(layers: &[ScatterLayer], hm: &Heightmap, species_count: usize, most: f64) -> Self {
-        let mut map = CoverageMap::empty(hm, species_count);
+        let mut map = CoverageMap::zeros(hm, species_count, grid(hm));
         let expected = expected_count(layers, hm.origin, hm.origin + hm.size());
         if expected > most {
             tracing::warn!("the far forest's coverage map holds the expected density: the terrain would hold about {expected:.0} trees, more than the {most:.0} it counts");

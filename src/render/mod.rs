@@ -22,7 +22,6 @@ pub use uniforms::{FrameUniforms, NEAR_M};
 
 use crate::budget::{GpuTimer, PassProbe, PassWork, ProbedPass};
 use crate::forest::canopy::CoverageMap;
-use crate::lightfield::far_field::FarField;
 use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
 use crate::camera::CameraPose;
@@ -157,9 +156,18 @@ pub struct Renderer {
     shaders: Arc<ShaderSet>,
 }
 
-/// Each species' far-field statistics, from its light field (`None`: it has none).
-fn far_fields(scene: &Scene, lightfields: &[LightFieldBake]) -> Vec<Option<FarField>> {
-    (0..scene.species.len()).map(|k| lightfields.get(k).map(FarField::from_bake)).collect()
+/// The distances (from, to) over which the streamed forest's trees fade out by dithering,
+/// the last fifth of its distance, and the terrain's canopy layer fades in; (0, 0) when no
+/// forest is streamed.
+fn forest_fade(settings: &RenderDesc, scene: &Scene) -> (f64, f64) {
+    let fd = settings.forest_distance_m;
+    if scene.streams_forest() { (0.8 * fd, fd) } else { (0.0, 0.0) }
+}
+
+/// The canopy layer for `map`, with each species' far-field statistics as the forest pass
+/// read them from its light field (none without a forest pass: no tree is drawn, near or far).
+fn canopy_layer(device: &wgpu::Device, queue: &wgpu::Queue, map: &CoverageMap, forest: Option<&forest::ForestPass>) -> canopy::CanopyLayer {
+    canopy::CanopyLayer::new(device, queue, map, &forest.map_or_else(Vec::new, forest::ForestPass::far_fields))
 }
 
 impl Renderer {
@@ -238,12 +246,12 @@ impl Renderer {
             std::array::from_fn(|k| frame_group("shadow frame", &shadow_frame_buffers[k], &shadow_map.blank));
         let shaders = Arc::new(ShaderSet::built_in());
         let sky = sky::SkyPass::new(device, &frame_layout, color_format, &shaders);
-        let canopy_map = CoverageMap::for_scene(scene);
-        let canopy = canopy::CanopyLayer::new(device, queue, &canopy_map, &far_fields(scene, lightfields));
-        let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders, canopy);
         let forest = scene
             .draws_trees()
             .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields, shaders.clone()));
+        let canopy_map = CoverageMap::for_scene(scene);
+        let canopy = canopy_layer(device, queue, &canopy_map, forest.as_ref());
+        let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders, canopy);
         let plan = RenderPlan::for_scene(scene, lightfields.len());
         tracing::info!("{plan}");
         Renderer {
@@ -269,10 +277,10 @@ impl Renderer {
         }
     }
 
-    /// Rebuilds the terrain pass, with its canopy layer, for `scene` (the coverage map as it
-    /// stands).
-    fn rebuild_terrain(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, lightfields: &[LightFieldBake]) {
-        let canopy = canopy::CanopyLayer::new(device, queue, &self.canopy_map, &far_fields(scene, lightfields));
+    /// Rebuilds the terrain pass, with its canopy layer, for `scene` (the coverage map and the
+    /// forest pass as they stand).
+    fn rebuild_terrain(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene) {
+        let canopy = canopy_layer(device, queue, &self.canopy_map, self.forest.as_ref());
         self.terrain = terrain::TerrainPass::new(device, queue, &self.frame_layout, self.color_format, &scene.terrain, scene.height_range_m, &self.shaders, canopy);
     }
 
@@ -341,7 +349,7 @@ impl Renderer {
         let size = targets.view_size();
         let jobs = if shadows { self.plan_shadows(scene, input, size) } else { [None, None] };
         self.write_frame_uniforms(queue, input, size, shadows);
-        let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, size);
+        let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, size, forest_fade(&self.settings, scene));
         let trees_drawn = self.prepare_forest(queue, scene, input, size);
         let mut passes = Vec::new();
         for (k, job) in jobs.iter().enumerate() {
@@ -516,11 +524,10 @@ impl Renderer {
         let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
         let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(size.1);
         let trees = scene.trees.iter().chain(self.tiles.trees());
-        // The streamed forest fades out by dithering over the last fifth of its distance.
-        let fd = self.settings.forest_distance_m;
-        let fade = if scene.streams_forest() { (0.8 * fd, fd) } else { (0.0, 0.0) };
+        let fade = forest_fade(&self.settings, scene);
         forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle, fade)
     }
+
 }
 
 /// Whether the camera of `input` may see ground (or trees on it) inside the cascade of `key`:

@@ -15,19 +15,12 @@ impl Renderer {
     /// of `changes.species` (or all, for `species_list`) cooked anew. The tree mode returns to
     /// the scenario's: a host that overrides it sets it again.
     pub fn apply(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, changes: &Changes, lightfields: &[LightFieldBake]) {
-        // The canopy layer is drawn by the terrain pass, from the scatter over the terrain and
-        // the species' light fields.
-        if changes.terrain || changes.scatter || changes.species_list {
-            self.canopy_map = CoverageMap::for_scene(scene);
-        }
-        if changes.terrain || changes.scatter || changes.species_list || !changes.species.is_empty() {
-            self.rebuild_terrain(device, queue, scene, lightfields);
-        }
         if changes.scatter {
             // Tiles are scattered again as the camera needs them.
             self.tiles = Default::default();
         }
-        if changes.species_list || scene.draws_trees() != self.forest.is_some() {
+        let new_forest = changes.species_list || scene.draws_trees() != self.forest.is_some();
+        if new_forest {
             self.forest = scene.draws_trees().then(|| {
                 forest::ForestPass::new(device, queue, &self.frame_layout, self.color_format, scene, lightfields, self.shaders.clone())
             });
@@ -37,6 +30,14 @@ impl Renderer {
                     forest.replace_species(device, queue, scene, k, bake);
                 }
             }
+        }
+        // The terrain pass draws the canopy layer from the scatter over the terrain and the
+        // species' far-field statistics, which the forest pass (just brought up to date) holds.
+        if changes.terrain || changes.scatter || changes.species_list {
+            self.canopy_map = CoverageMap::for_scene(scene);
+        }
+        if changes.terrain || changes.scatter || new_forest || !changes.species.is_empty() {
+            self.rebuild_terrain(device, queue, scene);
         }
         self.set_settings(device, scene.render.clone());
         self.plan = RenderPlan::for_scene(scene, lightfields.len());

@@ -326,7 +326,8 @@ impl TerrainPass {
         })
     }
 
-    /// Chooses this frame's chunks and their levels, and uploads their instances.
+    /// Chooses this frame's chunks and their levels, and uploads their instances; the canopy
+    /// layer fades in over `forest_fade` (from, to, metres), where the trees fade out.
     pub fn prepare(
         &mut self,
         queue: &wgpu::Queue,
@@ -334,11 +335,9 @@ impl TerrainPass {
         input: &FrameInput,
         settings: &RenderDesc,
         size: (u32, u32),
+        forest_fade: (f64, f64),
     ) -> TerrainStats {
-        // The scattered forest's impostors fade out over the last fifth of its distance
-        // (`Renderer::prepare_forest`); the canopy fades in over the same band.
-        let fd = settings.forest_distance_m;
-        self.canopy.write_frame(queue, input.sun.direction().z, 0.8 * fd, fd);
+        self.canopy.write_frame(queue, input.sun.direction().z, forest_fade.0, forest_fade.1);
         let aspect = f64::from(size.0) / f64::from(size.1);
         let frustum = Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, settings.draw_distance_m));
         self.view.upload(queue, terrain, input, &frustum, settings, &self.lods)

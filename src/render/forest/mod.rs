@@ -245,6 +245,11 @@ impl ForestPass {
         }
     }
 
+    /// Each species' far-field statistics, read from its light field (`None`: it has none).
+    pub fn far_fields(&self) -> Vec<Option<FarField>> {
+        self.species.iter().map(|s| s.far_field).collect()
+    }
+
     /// Bytes of the species' light field textures.
     pub fn texture_bytes(&self) -> u64 {
         self.species.iter().filter_map(|s| s.lightfield.as_ref()).map(|(t, _)| t.bytes).sum()
