@@ -22,7 +22,8 @@ struct Frame {
     // Tree lighting: x τ (extinction per tree height), y hot spot a1, z hot spot a2.
     tree_light: vec4<f32>,
     // Camera-relative world -> the sun's near and far shadow cascades (orthographic, depth 0
-    // nearest the sun).
+    // nearest the sun), in the clip space of their textures: the window a map holds starts
+    // where it lies on the texture and runs past the edge where it wraps.
     shadow_view_proj: mat4x4<f32>,
     shadow_far_view_proj: mat4x4<f32>,
     // x: 1 when the maps hold this frame's shadows, y: near depth bias, z: 1 / map size,
@@ -117,10 +118,13 @@ fn region_share(p: vec2<f32>, r: vec4<f32>) -> f32 {
     return 1.0 - smoothstep(r.z, r.w, edge);
 }
 
-// Percentage-closer filtering of map `layer` at clip-space point p (1 outside the map).
+// Percentage-closer filtering of map `layer` at clip-space point p of its texture (1 beyond
+// its depth range). The window a map holds starts anywhere on its texture and wraps around
+// the edges, which the sampler repeats across (src/render/shadow_job.rs): a caller samples
+// only inside the window, within the cascade's region.
 fn filtered_shadow(p: vec3<f32>, layer: i32, bias: f32) -> f32 {
     let uv = vec2<f32>(p.x * 0.5 + 0.5, 0.5 - p.y * 0.5);
-    if (any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0)) || p.z > 1.0) {
+    if (p.z > 1.0) {
         return 1.0;
     }
     // Four bilinear comparison taps a texel off the centre on the diagonals: each filters 2×2

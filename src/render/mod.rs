@@ -11,6 +11,7 @@ mod reload;
 mod shaders;
 mod shadow;
 mod shadow_cache;
+mod shadow_job;
 mod sky;
 mod terrain;
 mod uniforms;
@@ -122,6 +123,10 @@ pub struct FrameStats {
     pub trees_by_mode: Vec<(&'static str, u64)>,
 }
 
+/// Pieces a shadow job's rectangle may split into on the toroidal map (`shadow_job`).
+const SHADOW_PIECES: usize = 4;
+const SHADOW_SLOTS: usize = shadow::CASCADES * SHADOW_PIECES;
+
 /// Draws scenes on a host's device.
 pub struct Renderer {
     /// The host's device (a shared handle), for buffers that grow with the forest.
@@ -129,9 +134,10 @@ pub struct Renderer {
     frame_buffer: wgpu::Buffer,
     frame_bind_group: wgpu::BindGroup,
     shadow_map: shadow::ShadowMap,
-    /// Per cascade: the frame as the sun sees it.
-    shadow_frame_buffers: [wgpu::Buffer; shadow::CASCADES],
-    shadow_frame_bind_groups: [wgpu::BindGroup; shadow::CASCADES],
+    /// Per cascade and piece of its job (`SHADOW_PIECES` each, cascade k's from
+    /// k·SHADOW_PIECES): the frame as the sun sees it.
+    shadow_frame_buffers: [wgpu::Buffer; SHADOW_SLOTS],
+    shadow_frame_bind_groups: [wgpu::BindGroup; SHADOW_SLOTS],
     /// What each cascade's two layers hold.
     shadow_cache: [shadow_cache::CascadeCache; shadow::CASCADES],
     /// The world point the last frame's maps were centred on, the ground under its camera
@@ -221,7 +227,7 @@ impl Renderer {
             mapped_at_creation: false,
         });
         let shadow_map = shadow::ShadowMap::new(device, queue);
-        let shadow_frame_buffers: [wgpu::Buffer; shadow::CASCADES] = std::array::from_fn(|_| {
+        let shadow_frame_buffers: [wgpu::Buffer; SHADOW_SLOTS] = std::array::from_fn(|_| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("shadow frame uniforms"),
                 size: std::mem::size_of::<FrameUniforms>() as u64,
@@ -242,7 +248,7 @@ impl Renderer {
         };
         let frame_bind_group = frame_group("frame", &frame_buffer, &shadow_map.view);
         // The shadow passes draw into the maps, so their frames bind the blank ones.
-        let shadow_frame_bind_groups: [wgpu::BindGroup; shadow::CASCADES] =
+        let shadow_frame_bind_groups: [wgpu::BindGroup; SHADOW_SLOTS] =
             std::array::from_fn(|k| frame_group("shadow frame", &shadow_frame_buffers[k], &shadow_map.blank));
         let shaders = Arc::new(ShaderSet::built_in());
         let sky = sky::SkyPass::new(device, &frame_layout, color_format, &shaders);
@@ -359,8 +365,8 @@ impl Renderer {
             let name = ["shadow", "shadow_far"][k];
             self.prepare_shadow_job(queue, scene, input, size, k, job);
             let probe = timer.as_deref_mut().map(|t| t.pass(name));
-            // The first band clears the whole layer; the others add to it.
-            let load = if job.bands.start == 0 { wgpu::LoadOp::Clear(1.0) } else { wgpu::LoadOp::Load };
+            // A new map's first band clears the whole layer; other jobs clear their own texels.
+            let load = if job.clears_layer { wgpu::LoadOp::Clear(1.0) } else { wgpu::LoadOp::Load };
             let desc = wgpu::RenderPassDescriptor {
                 label: Some(name),
                 color_attachments: &[],
@@ -374,14 +380,20 @@ impl Renderer {
                 multiview_mask: None,
             };
             let mut pass = ProbedPass::begin(encoder, desc, probe);
-            let [x, y, w, h] = job.scissor();
-            pass.set_scissor_rect(x, y, w, h);
-            // The trees first, nearest the sun first, then the ground below them: each pixel
-            // hidden by a nearer caster fails the early depth test (the cards only discard).
-            if let Some(forest) = &self.forest {
-                forest.draw_shadow(&mut pass, k, &self.shadow_frame_bind_groups[k]);
+            for (i, piece) in job.pieces().iter().enumerate() {
+                let [x, y, w, h] = piece.scissor;
+                pass.set_scissor_rect(x, y, w, h);
+                if !job.clears_layer {
+                    self.shadow_map.clear_scissor(&mut pass);
+                }
+                // The trees first, nearest the sun first, then the ground below them: each pixel
+                // hidden by a nearer caster fails the early depth test (the cards only discard).
+                let frame = &self.shadow_frame_bind_groups[k * SHADOW_PIECES + i];
+                if let Some(forest) = &self.forest {
+                    forest.draw_shadow(&mut pass, k, frame);
+                }
+                self.terrain.draw_shadow(&mut pass, k, frame);
             }
-            self.terrain.draw_shadow(&mut pass, k, &self.shadow_frame_bind_groups[k]);
             passes.push((name, pass.finish()));
         }
         let probe = timer.as_deref_mut().map(|t| t.pass("sky"));
@@ -422,7 +434,7 @@ impl Renderer {
 
     /// Decides which cascades this frame samples and what each draws: nothing while its map
     /// still serves, else a band of its successor (or all of it when nothing can be sampled).
-    fn plan_shadows(&mut self, scene: &Scene, input: &FrameInput, size: (u32, u32)) -> [Option<shadow_cache::ShadowJob>; shadow::CASCADES] {
+    fn plan_shadows(&mut self, scene: &Scene, input: &FrameInput, size: (u32, u32)) -> [Option<shadow_job::ShadowJob>; shadow::CASCADES] {
         // The far cascade spans the streamed forest (or 400 m) each side of the camera, the
         // near one 300 m, inside it (less what a kept map may lag).
         let reach = if scene.streams_forest() { self.settings.forest_distance_m } else { 400.0 };
@@ -454,23 +466,24 @@ impl Renderer {
         jobs
     }
 
-    /// Uploads what cascade `k` draws for `job`: the sun's view, and the terrain chunks and
-    /// the trees inside the job's bands.
-    fn prepare_shadow_job(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), k: usize, job: &shadow_cache::ShadowJob) {
-        let sun_view_proj = job.key.view_proj(input.camera.position);
-        let mut sun_view = FrameUniforms::new(input, &self.settings, size);
-        sun_view.view_proj = sun_view_proj.as_mat4().to_cols_array_2d();
-        queue.write_buffer(&self.shadow_frame_buffers[k], 0, bytemuck::bytes_of(&sun_view));
-        // The bands' rows stretched to the whole clip space: the volume to cull against.
-        let (y0, y1) = job.clip_y();
-        let band = glam::DMat4::from_translation(glam::DVec3::new(0.0, -(y0 + y1) / (y1 - y0), 0.0))
-            * glam::DMat4::from_scale(glam::DVec3::new(1.0, 2.0 / (y1 - y0), 1.0))
-            * sun_view_proj;
+    /// Uploads what cascade `k` draws for `job`: the sun's view of each of its pieces, and the
+    /// terrain chunks and the trees inside its rectangle.
+    fn prepare_shadow_job(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), k: usize, job: &shadow_job::ShadowJob) {
+        let camera = input.camera.position;
+        for (i, piece) in job.pieces().iter().enumerate() {
+            let mut sun_view = FrameUniforms::new(input, &self.settings, size);
+            sun_view.view_proj = piece.view_proj(&job.key, camera).as_mat4().to_cols_array_2d();
+            queue.write_buffer(&self.shadow_frame_buffers[k * SHADOW_PIECES + i], 0, bytemuck::bytes_of(&sun_view));
+        }
+        // What the job draws is culled in the window's own clip space, where its rectangle is
+        // whole.
+        let sun_view_proj = job.key.view_proj(camera);
+        let band = job.volume(sun_view_proj);
         self.terrain.prepare_shadow(queue, &scene.terrain, input, &self.settings, k, band);
         let tiles = &self.tiles;
         if let Some(forest) = &mut self.forest {
             let trees = scene.trees.iter().chain(tiles.trees());
-            forest.prepare_casters(&self.device, queue, trees, input, k, sun_view_proj, job.key.extent_m, (y0, y1));
+            forest.prepare_casters(&self.device, queue, trees, input, k, sun_view_proj, job.key.extent_m, job.clip_rect());
         }
     }
 
@@ -485,7 +498,7 @@ impl Renderer {
                 let Some((layer, key)) = cache.front().filter(|_| self.cascades_used[k]) else {
                     continue;
                 };
-                matrices[k] = key.view_proj(input.camera.position).as_mat4().to_cols_array_2d();
+                matrices[k] = key.texture_view_proj(input.camera.position).as_mat4().to_cols_array_2d();
                 // Three texels of slope bias (the filter reaches 1.5 texels out), in depth units.
                 biases[k] = (3.0 * key.texel_m() / (2.0 * key.depth_m)) as f32;
                 layers[k] = (2 * k) as f32 + layer as f32;
@@ -500,7 +513,7 @@ impl Renderer {
             let outer = shadow_cache::held_half_side();
             let region = |k: usize| {
                 self.shadow_cache[k].front().map_or([0.0; 4], |(_, key)| {
-                    let centre = key.view_proj(input.camera.position).project_point3(self.shadow_centre.unwrap_or(input.camera.position) - input.camera.position);
+                    let centre = key.texture_view_proj(input.camera.position).project_point3(self.shadow_centre.unwrap_or(input.camera.position) - input.camera.position);
                     [centre.x as f32, centre.y as f32, (outer - 0.1) as f32, outer as f32]
                 })
             };

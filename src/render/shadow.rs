@@ -3,7 +3,8 @@
 //!
 //! Each cascade has two layers: the one sampled, and the one its successor is drawn into
 //! (see `shadow_cache`). Maps sit on whole steps of the sun's frame, so shadows do not crawl
-//! as the camera moves.
+//! as the camera moves, and their texels are fixed to the world, wrapping around the
+//! texture's edges (see `shadow_job`): the sampler repeats.
 
 /// Texels per side of the shadow map.
 pub const SHADOW_SIZE: u32 = 1024;
@@ -28,8 +29,10 @@ pub struct ShadowMap {
     pub view: wgpu::TextureView,
     /// A 1×1 array, cleared to "lit".
     pub blank: wgpu::TextureView,
-    /// Comparison sampler for percentage-closer filtering.
+    /// Comparison sampler for percentage-closer filtering, repeating across the edges.
     pub sampler: wgpu::Sampler,
+    /// Writes "lit" (depth 1) over the scissor rectangle: the texels a scrolled map gains.
+    clear: wgpu::RenderPipeline,
     /// Bytes of the maps and the stand-in.
     pub bytes: u64,
 }
@@ -81,10 +84,50 @@ impl ShadowMap {
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
             compare: Some(wgpu::CompareFunction::LessEqual),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
             ..Default::default()
         });
         let bytes = crate::gpu::texture_bytes(&map) + crate::gpu::texture_bytes(&blank);
-        ShadowMap { layers: std::array::from_fn(|k| layer(&map, k as u32)), view: array(&map), blank: array(&blank), sampler, bytes }
+        let clear = clear_pipeline(device);
+        ShadowMap { layers: std::array::from_fn(|k| layer(&map, k as u32)), view: array(&map), blank: array(&blank), sampler, clear, bytes }
+    }
+
+    /// Clears the pass's scissor rectangle to "lit": a render pass can clear only a whole
+    /// layer.
+    pub fn clear_scissor(&self, pass: &mut crate::budget::ProbedPass<'_>) {
+        pass.set_pipeline(&self.clear);
+        pass.draw(0..3, 0..1);
     }
 }
 
+/// A triangle over the whole map at depth 1, written whatever was there: fixed-function work
+/// with no fragment shader, so it costs about a memory fill.
+const CLEAR_SHADER: &str = "
+@vertex
+fn vs_clear(@builtin(vertex_index) k: u32) -> @builtin(position) vec4<f32> {
+    let corner = vec2<f32>(f32((k << 1u) & 2u), f32(k & 2u));
+    return vec4<f32>(corner * 2.0 - 1.0, 1.0, 1.0);
+}
+";
+
+fn clear_pipeline(device: &wgpu::Device) -> wgpu::RenderPipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("shadow clear"), source: wgpu::ShaderSource::Wgsl(CLEAR_SHADER.into()) });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("shadow clear"),
+        layout: None,
+        vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_clear"), compilation_options: Default::default(), buffers: &[] },
+        primitive: wgpu::PrimitiveState::default(),
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: SHADOW_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Always),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: wgpu::MultisampleState::default(),
+        fragment: None,
+        multiview_mask: None,
+        cache: None,
+    })
+}

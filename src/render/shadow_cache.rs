@@ -1,19 +1,29 @@
 //! Cached shadow cascades: a cascade's map is drawn for a sun direction and an anchor snapped
-//! to whole steps, and kept while the sun moves less than a shadow would show and the camera
-//! stays within the step. A new map is drawn into the cascade's second layer one band a
-//! frame while the old one still serves, then the two swap: no frame pays for a whole map
-//! unless the old one cannot serve at all (the first frame, a jump, a reload).
+//! to whole steps, and kept while the sun moves less than a shadow would show.
+//!
+//! - **The camera moves:** the map scrolls. Its texels are fixed to the world (see
+//!   `shadow_job`), so when the camera crosses a step only the strip the map gains is drawn,
+//!   a sixteenth of it, into the map that is sampled.
+//! - **The sun turns** (or the camera moves far along it): a new map is drawn into the
+//!   cascade's second layer one band a frame while the old one still serves and scrolls, then
+//!   the two swap. No frame pays for a whole map unless the old one cannot serve at all (the
+//!   first frame, a jump, a reload).
 //!
 //! Terrain and trees are static, so a map drawn for a key is exact for as long as it is kept:
 //! what changes between refreshes is only which map is sampled, never what it holds.
 
 use super::shadow::SHADOW_SIZE;
+use super::shadow_job::ShadowJob;
 use crate::lightfield::views::view_basis;
 use glam::{DMat4, DVec3};
-use std::ops::Range;
 
 /// Anchor steps per side of a map: it moves when the camera crosses one.
-const STEPS_PER_SIDE: f64 = 16.0;
+const STEPS: u32 = 16;
+const STEPS_PER_SIDE: f64 = STEPS as f64;
+/// Texels a step moves the map by: whole ones, so that a scrolled map's texels stay put.
+const TEXELS_PER_STEP: u32 = SHADOW_SIZE / STEPS;
+/// The most steps a map scrolls in one frame; a camera that jumps farther gets a new map.
+const SCROLL_STEPS: i64 = 4;
 /// The tallest caster the sun's tolerance is sized for, metres: its shadow moves less than
 /// half a texel between refreshes.
 const TALLEST_CASTER_M: f64 = 40.0;
@@ -141,8 +151,20 @@ impl CascadeKey {
     /// Whether a map drawn for `self` is the one a frame wanting `wanted` would draw. The
     /// camera is snapped in this map's own frame: a sun that turns within the tolerance must
     /// not move the anchor by rounding.
+    #[cfg(test)]
     pub fn serves(&self, wanted: &CascadeKey) -> bool {
-        self.same_frame(wanted) && self.anchor_for(wanted.seen_from) == self.anchor && self.sun.angle_between(wanted.sun) <= self.sun_tolerance()
+        self.fresh_for(wanted) && self.lag_steps(wanted) == (0, 0)
+    }
+
+    /// Whether a map drawn for `self` holds the shadows a frame wanting `wanted` would draw,
+    /// once scrolled over to it: the same sun, to the tolerance, and the same depth range.
+    /// The depth ranges are compared along `wanted`'s sun, where its own anchor was snapped:
+    /// far from the world's origin a small turn of the sun moves a point's coordinate along
+    /// it by much of a step, and in `self`'s frame `wanted` could seem to want a new range
+    /// that a map drawn for it would not have.
+    fn fresh_for(&self, wanted: &CascadeKey) -> bool {
+        let depth_moved = ((wanted.anchor - self.anchor).dot(view_basis(wanted.sun).back) / self.depth_step_m()).round() != 0.0;
+        self.same_frame(wanted) && !depth_moved && self.sun.angle_between(wanted.sun) <= self.sun_tolerance()
     }
 
     /// Whether a map drawn for `self` may still be sampled by a frame wanting `wanted` while
@@ -150,39 +172,73 @@ impl CascadeKey {
     pub fn covers(&self, wanted: &CascadeKey) -> bool {
         // Across the sun the map's coverage lags, per axis of its square as `held_half_side`
         // allows for; along it only the depth range's margin does, which holds a step of it.
+        let (x, y) = self.lag_steps(wanted);
+        self.may_keep(wanted) && x.abs().max(y.abs()) as f64 <= LAG_STEPS
+    }
+
+    /// Whether a map drawn for `self` can be scrolled, this frame, into one that `wanted` may
+    /// sample: scrolled along its farther-behind axis, it lags no more than `covers` allows.
+    fn can_follow(&self, wanted: &CascadeKey) -> bool {
+        let (x, y) = self.lag_steps(wanted);
+        self.may_keep(wanted) && x.abs().max(y.abs()) <= SCROLL_STEPS && x.abs().min(y.abs()) as f64 <= LAG_STEPS
+    }
+
+    /// The sun and the depth range of a kept map: a little behind the sun, and a step along it.
+    fn may_keep(&self, wanted: &CascadeKey) -> bool {
+        self.same_frame(wanted) && self.depth_lag(wanted).abs() <= 1 && self.sun.angle_between(wanted.sun) <= LAG_TOLERANCES * self.sun_tolerance()
+    }
+
+    /// How many steps (right, up) of this map's own frame the anchor `wanted` would have lies
+    /// from this map's.
+    pub fn lag_steps(&self, wanted: &CascadeKey) -> (i64, i64) {
         let lag = self.anchor_for(wanted.seen_from) - self.anchor;
         let basis = view_basis(self.sun);
-        let across = lag.dot(basis.right).abs().max(lag.dot(basis.up).abs()) / self.step_m();
-        let along = lag.dot(basis.back).abs() / self.depth_step_m();
-        self.same_frame(wanted) && across <= LAG_STEPS + 1e-9 && along <= 1.0 + 1e-9 && self.sun.angle_between(wanted.sun) <= LAG_TOLERANCES * self.sun_tolerance()
-    }
-}
-
-/// This frame's drawing for one cascade: `bands` of the `of` horizontal bands of `layer`,
-/// for `key`. All bands at once when the cascade had nothing it could sample.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ShadowJob {
-    /// Array layer drawn into.
-    pub layer: u32,
-    /// What the map is drawn for.
-    pub key: CascadeKey,
-    /// The bands drawn this frame; band 0 clears the layer.
-    pub bands: Range<u32>,
-    /// Bands in the whole map.
-    pub of: u32,
-}
-
-impl ShadowJob {
-    /// The scissor rectangle of this frame's bands (x, y, width, height), texels.
-    pub fn scissor(&self) -> [u32; 4] {
-        let row = |b: u32| b * SHADOW_SIZE / self.of;
-        [0, row(self.bands.start), SHADOW_SIZE, row(self.bands.end) - row(self.bands.start)]
+        let steps = |v: f64| (v / self.step_m()).round() as i64;
+        (steps(lag.dot(basis.right)), steps(lag.dot(basis.up)))
     }
 
-    /// The bands' extent in the map's clip-space y, (low, high): band 0 is the top (y = 1).
-    pub fn clip_y(&self) -> (f64, f64) {
-        let y = |b: u32| 1.0 - 2.0 * f64::from(b) / f64::from(self.of);
-        (y(self.bands.end), y(self.bands.start))
+    /// The same along the sun, in depth steps.
+    fn depth_lag(&self, wanted: &CascadeKey) -> i64 {
+        let lag = self.anchor_for(wanted.seen_from) - self.anchor;
+        (lag.dot(view_basis(self.sun).back) / self.depth_step_m()).round() as i64
+    }
+
+    /// Where the window's top left texel lies on the texture (columns, rows): the map's
+    /// texels are fixed to the world, column c holding the points `c` texels right of the
+    /// sun frame's origin (modulo the map's size), row r those `r` texels down from it.
+    pub fn texel_offset(&self) -> (u32, u32) {
+        let basis = view_basis(self.sun);
+        let steps = |v: f64| (v / self.step_m()).round() as i64;
+        let (x, y) = (steps(self.anchor.dot(basis.right)), steps(self.anchor.dot(basis.up)));
+        let texels = |s: i64| (s * i64::from(TEXELS_PER_STEP)).rem_euclid(i64::from(SHADOW_SIZE)) as u32;
+        (texels(x), texels(-y))
+    }
+
+    /// Camera-relative world → the texture's clip space: `view_proj` moved by the window's
+    /// offset, past the texture's edge where the window wraps (the sampler repeats there).
+    pub fn texture_view_proj(&self, camera: DVec3) -> DMat4 {
+        let (x, y) = self.texel_offset();
+        let n = f64::from(SHADOW_SIZE);
+        DMat4::from_translation(DVec3::new(2.0 * f64::from(x) / n, -2.0 * f64::from(y) / n, 0.0)) * self.view_proj(camera)
+    }
+
+    /// The job that scrolls a map drawn for `self` towards `wanted` along the axis it lags
+    /// most on: the strip it gains there, and the key it then holds.
+    fn scroll(&self, layer: u32, wanted: &CascadeKey) -> ShadowJob {
+        let (x, y) = self.lag_steps(wanted);
+        let basis = view_basis(self.sun);
+        let mut key = CascadeKey { seen_from: wanted.seen_from, ..*self };
+        let n = SHADOW_SIZE;
+        let rect = if x.abs() >= y.abs() {
+            key.anchor += basis.right * (x as f64 * self.step_m());
+            let w = x.unsigned_abs() as u32 * TEXELS_PER_STEP;
+            [if x > 0 { n - w } else { 0 }, 0, w, n]
+        } else {
+            key.anchor += basis.up * (y as f64 * self.step_m());
+            let h = y.unsigned_abs() as u32 * TEXELS_PER_STEP;
+            [0, if y > 0 { 0 } else { n - h }, n, h]
+        };
+        ShadowJob { layer, key, rect, clears_layer: false }
     }
 }
 
@@ -193,6 +249,9 @@ pub struct CascadeCache {
     front: Option<(u32, CascadeKey)>,
     /// The successor being drawn into the other layer, its next band and its bands in all.
     pending: Option<(CascadeKey, u32, u32)>,
+    /// Whether the last frame scrolled the front map: with a successor under way, the two take
+    /// turns unless the map falls behind.
+    scrolled_last: bool,
 }
 
 impl CascadeCache {
@@ -208,41 +267,47 @@ impl CascadeCache {
 
     /// Decides this frame's drawing for a frame wanting `wanted`, with refreshes spread over
     /// `bands` frames; the returned layer is of the pair (0 or 1). After it, [`front`] is the
-    /// map to sample this frame (a refresh's last band swaps it in at once). `lead` is the
-    /// key wanted where the camera will be when a refresh begun now ends (`CascadeKey::ahead`;
-    /// `wanted` itself for a camera at rest): a successor is begun as soon as the map would
-    /// not serve there, and drawn for there, so that a moving camera finds it ready instead of
-    /// outrunning the old map.
+    /// map to sample this frame (a scroll, or a refresh's last band, takes effect at once).
+    /// `lead` is the key wanted where the camera will be when a refresh begun now ends
+    /// (`CascadeKey::ahead`; `wanted` itself for a camera at rest): a successor is begun as
+    /// soon as the map would not serve there, and drawn for there, so that a moving camera
+    /// finds it ready.
     pub fn advance(&mut self, wanted: &CascadeKey, lead: &CascadeKey, bands: u32) -> Option<ShadowJob> {
         let bands = bands.max(1);
-        match self.front {
-            Some((_, key)) if key.serves(wanted) && key.serves(lead) => {
-                self.pending = None;
-                None
-            }
-            Some((layer, key)) if key.covers(wanted) => {
-                let back = 1 - layer;
-                let (target, band, of) = match self.pending.take() {
-                    // Finish a refresh while its map would still do, so a camera that keeps
-                    // moving still gets new maps; in the bands it was begun with.
-                    Some((pending, band, of)) if pending.covers(wanted) => (pending, band, of),
-                    _ if lead.covers(wanted) => (*lead, 0, bands),
-                    _ => (*wanted, 0, bands),
-                };
-                if band + 1 == of {
-                    self.front = Some((back, target));
-                } else {
-                    self.pending = Some((target, band + 1, of));
-                }
-                Some(ShadowJob { layer: back, key: target, bands: band..band + 1, of })
-            }
-            _ => {
-                let layer = self.front.map_or(0, |(l, _)| 1 - l);
-                self.front = Some((layer, *wanted));
-                self.pending = None;
-                Some(ShadowJob { layer, key: *wanted, bands: 0..bands, of: bands })
-            }
+        let Some((layer, front)) = self.front.filter(|(_, key)| key.can_follow(wanted)) else {
+            let layer = self.front.map_or(0, |(l, _)| 1 - l);
+            *self = CascadeCache { front: Some((layer, *wanted)), ..Default::default() };
+            return Some(ShadowJob::whole(layer, *wanted));
+        };
+        let (x, y) = front.lag_steps(wanted);
+        // Stale where the camera is going: a successor drawn for there serves this frame too
+        // (it covers it), and must not be redrawn until the camera gets there.
+        let stale = !front.fresh_for(lead);
+        let scroll = (x, y) != (0, 0) && (!stale || !self.scrolled_last || x.abs().max(y.abs()) > 1);
+        self.scrolled_last = scroll;
+        if scroll {
+            let job = front.scroll(layer, wanted);
+            self.front = Some((layer, job.key));
+            return Some(job);
         }
+        if !stale {
+            self.pending = None;
+            return None;
+        }
+        let back = 1 - layer;
+        let (target, band, of) = match self.pending.take() {
+            // Finish a refresh while its map would still do, so a camera that keeps moving
+            // still gets new maps; in the bands it was begun with.
+            Some((pending, band, of)) if pending.covers(wanted) => (pending, band, of),
+            _ if lead.covers(wanted) => (*lead, 0, bands),
+            _ => (*wanted, 0, bands),
+        };
+        if band + 1 == of {
+            self.front = Some((back, target));
+        } else {
+            self.pending = Some((target, band + 1, of));
+        }
+        Some(ShadowJob::band(back, target, band, of))
     }
 }
 
@@ -254,12 +319,16 @@ mod tests {
         crate::sun::SunPosition { azimuth_deg, elevation_deg }.direction()
     }
 
+    fn is_whole(job: &ShadowJob) -> bool {
+        job.rect == [0, 0, SHADOW_SIZE, SHADOW_SIZE] && job.clears_layer
+    }
+
     #[test]
     fn a_camera_that_stays_draws_its_map_once() {
         let mut c = CascadeCache::default();
         let key = CascadeKey::wanted(DVec3::new(1.0e4, 2.0e4, 900.0), sun(40.0, 200.0), 2400.0, 4400.0);
         let first = c.advance(&key, &key, 8).unwrap();
-        assert_eq!(first.bands, 0..8, "nothing to sample yet: the whole map at once");
+        assert!(is_whole(&first), "nothing to sample yet: the whole map at once");
         for _ in 0..100 {
             assert!(c.advance(&key, &key, 8).is_none());
         }
@@ -267,51 +336,89 @@ mod tests {
     }
 
     #[test]
-    fn crossing_a_step_draws_the_next_map_a_band_a_frame_then_swaps() {
+    fn crossing_a_step_scrolls_the_map_by_the_strip_it_gains() {
         let mut c = CascadeCache::default();
         let s = sun(40.0, 200.0);
-        let at = |x: f64| CascadeKey::wanted(DVec3::new(x, 0.0, 900.0), s, 2400.0, 4400.0);
-        let old = c.advance(&at(0.0), &at(0.0), 8).unwrap();
-        // 150 m steps: 10 m does not move the map, 250 m does.
-        assert!(c.advance(&at(10.0), &at(10.0), 8).is_none());
-        let moved = at(250.0);
-        assert_ne!(moved.anchor, at(0.0).anchor);
-        for band in 0..8 {
-            let job = c.advance(&moved, &moved, 8).unwrap();
-            assert_eq!((job.layer, job.bands.clone()), (1 - old.layer, band..band + 1));
-            let expect = if band < 7 { old.layer } else { 1 - old.layer };
-            assert_eq!(c.front().unwrap().0, expect, "band {band}");
-        }
-        assert_eq!(c.front(), Some((1 - old.layer, moved)));
-        assert!(c.advance(&moved, &moved, 8).is_none());
+        let basis = view_basis(s);
+        // 150 m steps of 64 texels.
+        let at = |right: f64, up: f64| CascadeKey::wanted(DVec3::new(0.0, 0.0, 900.0) + basis.right * right + basis.up * up, s, 2400.0, 4400.0);
+        let old = c.advance(&at(0.0, 0.0), &at(0.0, 0.0), 8).unwrap();
+        assert!(c.advance(&at(10.0, 0.0), &at(10.0, 0.0), 8).is_none(), "10 m does not move the map");
+        let n = SHADOW_SIZE;
+        // A step right: the 64 columns on the right, drawn into the map sampled.
+        let job = c.advance(&at(150.0, 0.0), &at(150.0, 0.0), 8).unwrap();
+        assert_eq!((job.layer, job.rect, job.clears_layer), (old.layer, [n - 64, 0, 64, n], false));
+        assert!(c.front().unwrap().1.serves(&at(150.0, 0.0)));
+        assert!(c.advance(&at(150.0, 0.0), &at(150.0, 0.0), 8).is_none());
+        // Two steps down: 128 rows at the bottom.
+        let job = c.advance(&at(150.0, -300.0), &at(150.0, -300.0), 8).unwrap();
+        assert_eq!(job.rect, [0, n - 128, n, 128]);
+        // A step back left and one up: one axis a frame, the farther first.
+        let job = c.advance(&at(0.0, -150.0), &at(0.0, -150.0), 8).unwrap();
+        assert_eq!(job.rect, [0, 0, 64, n]);
+        let job = c.advance(&at(0.0, -150.0), &at(0.0, -150.0), 8).unwrap();
+        assert_eq!(job.rect, [0, 0, n, 64]);
+        assert!(c.front().unwrap().1.serves(&at(0.0, -150.0)));
+        let (x, y) = old.key.texel_offset();
+        assert_eq!(c.front().unwrap().1.texel_offset(), (x, (y + 64) % n), "back one step below where it began");
+        // Five steps at once is a jump: a new map.
+        assert!(is_whole(&c.advance(&at(750.0, 0.0), &at(750.0, 0.0), 8).unwrap()));
     }
 
     #[test]
-    fn a_camera_moving_fast_finds_each_successor_ready_and_never_redraws_at_once() {
-        // 600 m maps (37.5 m steps) refreshed over 8 frames, with the camera flying 8.8 m a
-        // frame (528 m/s): 70 m a refresh, more than a map's lag allows without looking ahead.
-        let s = sun(40.0, 200.0);
+    fn a_turning_sun_draws_a_successor_in_bands_while_the_map_keeps_scrolling() {
+        let s = |k: u32| sun(40.0 + 0.02 * f64::from(k), 200.0);
+        let basis = view_basis(s(0));
+        let key = |k: u32, right: f64| CascadeKey::wanted(DVec3::new(0.0, 0.0, 900.0) + basis.right * right, s(k), 600.0, 4400.0);
+        let mut c = CascadeCache::default();
+        c.advance(&key(0, 0.0), &key(0, 0.0), 8);
+        // The sun turns past its tolerance: band 0 of 8 into the other layer.
+        let tol = key(0, 0.0).sun_tolerance().to_degrees();
+        let turned = (1.5 * tol / 0.02).ceil() as u32;
+        let (front, _) = c.front().unwrap();
+        let job = c.advance(&key(turned, 0.0), &key(turned, 0.0), 8).unwrap();
+        assert_eq!((job.layer, job.rect[1], job.clears_layer), (1 - front, 0, true));
+        // The camera crosses a step: the front scrolls, and the bands go on the next frame.
+        let job = c.advance(&key(turned, 40.0), &key(turned, 40.0), 8).unwrap();
+        assert_eq!((job.layer, job.rect), (front, [SHADOW_SIZE - 64, 0, 64, SHADOW_SIZE]));
+        let mut bands = 1;
+        for k in 0..7 {
+            let job = c.advance(&key(turned, 40.0), &key(turned, 40.0), 8).unwrap();
+            assert_eq!((job.layer, job.rect[1], job.clears_layer), (1 - front, (bands * SHADOW_SIZE) / 8, false), "band {k}");
+            bands += 1;
+        }
+        let (layer, held) = c.front().unwrap();
+        assert_eq!(layer, 1 - front, "the successor swapped in after its last band");
+        assert!(held.covers(&key(turned, 40.0)));
+    }
+
+    #[test]
+    fn a_camera_moving_fast_keeps_up_and_never_redraws_at_once() {
+        // 600 m maps (37.5 m steps) with the camera flying 8.8 m a frame (528 m/s) and the sun
+        // turning a quarter of a degree a second, as in the demo.
         let per_frame = DVec3::new(6.0, -6.4, 0.0);
-        let at = |k: u32| CascadeKey::wanted(DVec3::new(0.0, 0.0, 900.0) + per_frame * f64::from(k), s, 600.0, 4400.0);
-        let run = |lead: bool| {
-            let mut c = CascadeCache::default();
-            let mut whole = 0;
-            for k in 0..400 {
-                let wanted = at(k);
-                // 56.25 m of lead at most: 6 bands of 8.8 m.
-                let bands = if lead { wanted.refresh_bands(per_frame, 8) } else { 8 };
-                assert_eq!(bands, if lead { 6 } else { 8 });
-                let ahead = if lead { wanted.ahead(per_frame, bands) } else { wanted };
-                if let Some(job) = c.advance(&wanted, &ahead, bands) {
-                    whole += usize::from(job.bands.len() > 1);
-                }
-                let (_, front) = c.front().unwrap();
-                assert!(front.covers(&wanted), "frame {k}: the map sampled covers the frame");
-            }
-            whole
+        let at = |k: u32| {
+            let s = sun(40.0 - 0.25 * f64::from(k) / 60.0, 200.0 + 0.1 * f64::from(k) / 60.0);
+            CascadeKey::wanted(DVec3::new(0.0, 0.0, 900.0) + per_frame * f64::from(k), s, 600.0, 4400.0)
         };
-        assert!(run(false) > 10, "without the lead the camera outruns its maps");
-        assert_eq!(run(true), 1, "with it only the first frame draws a whole map");
+        let mut c = CascadeCache::default();
+        let (mut whole, mut strips, mut swaps) = (0, 0, 0);
+        for k in 0..600 {
+            let wanted = at(k);
+            let bands = wanted.refresh_bands(per_frame, 8);
+            assert_eq!(bands, 6, "56.25 m of lead at most: 6 bands of 8.8 m");
+            let before = c.front().map(|(l, _)| l);
+            if let Some(job) = c.advance(&wanted, &wanted.ahead(per_frame, bands), bands) {
+                whole += usize::from(is_whole(&job));
+                strips += usize::from(!is_whole(&job) && Some(job.layer) == before);
+            }
+            let (layer, front) = c.front().unwrap();
+            swaps += usize::from(before.is_some_and(|b| b != layer));
+            assert!(front.covers(&wanted), "frame {k}: the map sampled covers the frame");
+        }
+        assert_eq!(whole, 1, "only the first frame draws a whole map");
+        assert!(strips > 100, "the map scrolled {strips} times");
+        assert!(swaps >= 2, "successors for the turning sun swapped in {swaps} times");
         // The lead stops where a map still covers the frame.
         let far = at(0).ahead(per_frame * 100.0, 8);
         assert!(far.covers(&at(0)) && (far.seen_from - at(0).seen_from).length() <= 1.5 * 37.5 + 1e-9);
@@ -326,11 +433,12 @@ mod tests {
         let key = |e: f64, x: f64| CascadeKey::wanted(DVec3::new(x, 0.0, 900.0), sun(e, 200.0), 300.0, 4400.0);
         c.advance(&key(40.0, 0.0), &key(40.0, 0.0), 4);
         assert!(c.advance(&key(40.0001, 0.0), &key(40.0001, 0.0), 4).is_none(), "a ten-thousandth of a degree moves no shadow");
-        assert_eq!(c.advance(&key(40.0, 5_000.0), &key(40.0, 5_000.0), 4).unwrap().bands, 0..4, "far from the old map");
-        assert_eq!(c.advance(&key(45.0, 5_000.0), &key(45.0, 5_000.0), 4).unwrap().bands, 0..4, "the sun jumped");
+        assert!(is_whole(&c.advance(&key(40.0, 5_000.0), &key(40.0, 5_000.0), 4).unwrap()), "far from the old map");
+        assert!(is_whole(&c.advance(&key(45.0, 5_000.0), &key(45.0, 5_000.0), 4).unwrap()), "the sun jumped");
         // A small turn past the tolerance is a refresh in bands.
         let tol = key(45.0, 5_000.0).sun_tolerance().to_degrees();
-        assert_eq!(c.advance(&key(45.0 + 1.5 * tol, 5_000.0), &key(45.0 + 1.5 * tol, 5_000.0), 4).unwrap().bands, 0..1);
+        let job = c.advance(&key(45.0 + 1.5 * tol, 5_000.0), &key(45.0 + 1.5 * tol, 5_000.0), 4).unwrap();
+        assert_eq!(job, ShadowJob::band(job.layer, job.key, 0, 4));
     }
 
     #[test]
@@ -370,15 +478,5 @@ mod tests {
         assert!((centre.x - 500.0).abs() < 25.0 && centre.y.abs() < 25.0 && centre.z == 0.0, "{centre}");
         let size = hi - lo;
         assert!((size.x - 300.0 * 2f64.sqrt()).abs() < 1.0 && (size.y - 300.0).abs() < 1.0, "{size}");
-    }
-
-    #[test]
-    fn bands_tile_the_map_top_down() {
-        let key = CascadeKey::wanted(DVec3::ZERO, sun(30.0, 0.0), 300.0, 1000.0);
-        let job = |b: u32| ShadowJob { layer: 0, key, bands: b..b + 1, of: 8 };
-        assert_eq!(job(0).scissor(), [0, 0, SHADOW_SIZE, SHADOW_SIZE / 8]);
-        assert_eq!(job(7).scissor()[1] + job(7).scissor()[3], SHADOW_SIZE);
-        assert_eq!(job(0).clip_y(), (0.75, 1.0));
-        assert_eq!(job(7).clip_y(), (-1.0, -0.75));
     }
 }

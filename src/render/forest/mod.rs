@@ -372,7 +372,8 @@ impl ForestPass {
     }
 
     /// Uploads the trees (of `trees`) that cast into shadow cascade `cascade`'s map while it
-    /// draws clip-space rows `clip_y` (low, high) of `sun_view_proj` (camera-relative, a map
+    /// draws the clip-space rectangle `clip_rect` (x low, x high, y low, y high) of
+    /// `sun_view_proj` (camera-relative, a map
     /// `extent_m` metres across), for the camera of `input`.
     #[allow(clippy::too_many_arguments)]
     pub fn prepare_casters<'t>(
@@ -384,7 +385,7 @@ impl ForestPass {
         cascade: usize,
         sun_view_proj: glam::DMat4,
         extent_m: f64,
-        clip_y: (f64, f64),
+        clip_rect: (f64, f64, f64, f64),
     ) {
         let eye = input.camera.position;
         // Clip space is two units across the map's `extent_m`.
@@ -395,7 +396,8 @@ impl ForestPass {
             let (centre, radius) = self.bounding_sphere(t, eye);
             let p = sun_view_proj.project_point3(centre);
             let r = radius * to_clip;
-            if p.x.abs() > 1.0 + r || p.y < clip_y.0 - r || p.y > clip_y.1 + r {
+            let (x0, x1, y0, y1) = clip_rect;
+            if p.x < x0 - r || p.x > x1 + r || p.y < y0 - r || p.y > y1 + r {
                 continue;
             }
             lists[t.species].push((p.z, TreeInstance::of(t, eye)));

@@ -1,0 +1,178 @@
+//! What a frame draws into one cascade's map: a rectangle of the map's window (a band of a new
+//! map, or the strip a scrolled map gained), and where that rectangle lies on the map's
+//! toroidal texture.
+//!
+//! A map's texels are fixed to the world: texel (c, r) of the texture holds the world points
+//! whose sun-frame coordinates are c and r texels modulo the map's size. A window (the square
+//! the map holds, around its anchor) therefore starts at some texel offset and wraps around
+//! the texture's edges, which the shadow sampler repeats across. Moving the window by whole
+//! steps leaves every texel it keeps where it was: only the new strip is drawn.
+
+use super::shadow::SHADOW_SIZE;
+use super::shadow_cache::CascadeKey;
+use glam::{DMat4, DVec3};
+
+/// This frame's drawing for one cascade: window texels `rect` of layer `layer`, for `key`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShadowJob {
+    /// Array layer drawn into (of the cascade's pair).
+    pub layer: u32,
+    /// What the map holds once drawn.
+    pub key: CascadeKey,
+    /// Window texels drawn: x, y, width, height, row 0 at the top (the map's `up` edge).
+    pub rect: [u32; 4],
+    /// Whether the pass clears the whole layer first (the first band of a new map); otherwise
+    /// it clears `rect` only, which held other ground before.
+    pub clears_layer: bool,
+}
+
+/// Part of a job's rectangle that does not cross the texture's edge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Piece {
+    /// Texture texels: x, y, width, height.
+    pub scissor: [u32; 4],
+    /// Whether the piece's window texels wrapped past the texture's right (x) and bottom (y)
+    /// edges to land where it is.
+    pub wrapped: (bool, bool),
+}
+
+impl ShadowJob {
+    /// All of a new map for `key` at once.
+    pub fn whole(layer: u32, key: CascadeKey) -> Self {
+        ShadowJob { layer, key, rect: [0, 0, SHADOW_SIZE, SHADOW_SIZE], clears_layer: true }
+    }
+
+    /// Band `band` of the `of` horizontal bands of a new map for `key`, top down; band 0
+    /// clears the layer.
+    pub fn band(layer: u32, key: CascadeKey, band: u32, of: u32) -> Self {
+        let row = |b: u32| b * SHADOW_SIZE / of;
+        ShadowJob { layer, key, rect: [0, row(band), SHADOW_SIZE, row(band + 1) - row(band)], clears_layer: band == 0 }
+    }
+
+    /// The job's rectangle in the window's clip space: (x low, x high, y low, y high).
+    pub fn clip_rect(&self) -> (f64, f64, f64, f64) {
+        let n = f64::from(SHADOW_SIZE);
+        let [x, y, w, h] = self.rect.map(f64::from);
+        (2.0 * x / n - 1.0, 2.0 * (x + w) / n - 1.0, 1.0 - 2.0 * (y + h) / n, 1.0 - 2.0 * y / n)
+    }
+
+    /// `view_proj` (the window's) stretched so that the job's rectangle fills clip space: the
+    /// volume whose contents the job draws.
+    pub fn volume(&self, view_proj: DMat4) -> DMat4 {
+        let (x0, x1, y0, y1) = self.clip_rect();
+        DMat4::from_translation(DVec3::new(-(x0 + x1) / (x1 - x0), -(y0 + y1) / (y1 - y0), 0.0))
+            * DMat4::from_scale(DVec3::new(2.0 / (x1 - x0), 2.0 / (y1 - y0), 1.0))
+            * view_proj
+    }
+
+    /// The rectangle on the texture, split where it crosses the texture's edges: one to four
+    /// pieces.
+    pub fn pieces(&self) -> Vec<Piece> {
+        let (ox, oy) = self.key.texel_offset();
+        let [x, y, w, h] = self.rect;
+        let mut pieces = Vec::new();
+        for (x0, x1, wx) in split(x, x + w, ox) {
+            for (y0, y1, wy) in split(y, y + h, oy) {
+                pieces.push(Piece { scissor: [x0, y0, x1 - x0, y1 - y0], wrapped: (wx, wy) });
+            }
+        }
+        pieces
+    }
+}
+
+impl Piece {
+    /// Camera-relative world → the texture's clip space for this piece: the key's texture
+    /// matrix, less a whole map where the piece wrapped.
+    pub fn view_proj(&self, key: &CascadeKey, camera: DVec3) -> DMat4 {
+        let x = if self.wrapped.0 { -2.0 } else { 0.0 };
+        let y = if self.wrapped.1 { 2.0 } else { 0.0 };
+        DMat4::from_translation(DVec3::new(x, y, 0.0)) * key.texture_view_proj(camera)
+    }
+}
+
+/// Window texels `lo..hi` shifted by `offset` on a texture of `SHADOW_SIZE`: the texture
+/// intervals they fall on, each with whether it wrapped past the edge.
+fn split(lo: u32, hi: u32, offset: u32) -> Vec<(u32, u32, bool)> {
+    let n = SHADOW_SIZE;
+    let (lo, hi) = (lo + offset, hi + offset);
+    if hi <= n {
+        vec![(lo, hi, false)]
+    } else if lo >= n {
+        vec![(lo - n, hi - n, true)]
+    } else {
+        vec![(lo, n, false), (0, hi - n, true)]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key_at(x: f64, y: f64) -> CascadeKey {
+        let sun = crate::sun::SunPosition { azimuth_deg: 200.0, elevation_deg: 40.0 }.direction();
+        CascadeKey::wanted(DVec3::new(x, y, 900.0), sun, 1024.0, 4000.0)
+    }
+
+    #[test]
+    fn bands_tile_the_window_top_down() {
+        let key = key_at(0.0, 0.0);
+        let job = |b: u32| ShadowJob::band(0, key, b, 8);
+        assert_eq!(job(0).rect, [0, 0, SHADOW_SIZE, SHADOW_SIZE / 8]);
+        assert_eq!(job(7).rect[1] + job(7).rect[3], SHADOW_SIZE);
+        assert!(job(0).clears_layer && !job(1).clears_layer);
+        assert_eq!(job(0).clip_rect(), (-1.0, 1.0, 0.75, 1.0));
+        assert_eq!(job(7).clip_rect(), (-1.0, 1.0, -1.0, -0.75));
+        // The volume of a band is that band of the window, stretched to the whole clip space.
+        let m = key.view_proj(DVec3::ZERO);
+        let v = job(0).volume(m);
+        let p = m.inverse().project_point3(DVec3::new(0.3, 0.875, 0.5));
+        assert!((v.project_point3(p) - DVec3::new(0.3, 0.0, 0.5)).length() < 1e-9);
+    }
+
+    #[test]
+    fn pieces_cover_the_rectangle_once_on_the_texture() {
+        for (x, y) in [(0.0, 0.0), (130.0, -700.0), (-5_000.0, 12_345.0)] {
+            let key = key_at(x, y);
+            for job in [ShadowJob::whole(0, key), ShadowJob::band(1, key, 3, 8), ShadowJob { layer: 0, key, rect: [960, 0, 64, SHADOW_SIZE], clears_layer: false }] {
+                let pieces = job.pieces();
+                let area: u32 = pieces.iter().map(|p| p.scissor[2] * p.scissor[3]).sum();
+                assert_eq!(area, job.rect[2] * job.rect[3]);
+                assert!(pieces.len() <= 4);
+                for p in &pieces {
+                    assert!(p.scissor[0] + p.scissor[2] <= SHADOW_SIZE && p.scissor[1] + p.scissor[3] <= SHADOW_SIZE, "{p:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_world_point_lands_on_the_same_texel_from_every_window_and_piece() {
+        // Two windows three steps apart hold a point both see on one texel of the texture.
+        let (a, b) = (key_at(0.0, 0.0), key_at(190.0, -130.0));
+        assert_ne!(a.anchor, b.anchor);
+        let camera = DVec3::new(20.0, 5.0, 900.0);
+        let p = DVec3::new(40.0, -60.0, 880.0) - camera;
+        let texel = |key: &CascadeKey| {
+            let c = key.texture_view_proj(camera).project_point3(p);
+            let n = f64::from(SHADOW_SIZE);
+            (((c.x * 0.5 + 0.5) * n).rem_euclid(n), ((0.5 - c.y * 0.5) * n).rem_euclid(n))
+        };
+        let (ta, tb) = (texel(&a), texel(&b));
+        assert!((ta.0 - tb.0).abs() < 1e-6 && (ta.1 - tb.1).abs() < 1e-6, "{ta:?} {tb:?}");
+        // Drawn through whichever piece holds it, the point falls inside that piece's scissor.
+        for key in [a, b] {
+            let held: Vec<_> = ShadowJob::whole(0, key)
+                .pieces()
+                .into_iter()
+                .filter(|piece| {
+                    let c = piece.view_proj(&key, camera).project_point3(p);
+                    let n = f64::from(SHADOW_SIZE);
+                    let (x, y) = ((c.x * 0.5 + 0.5) * n, (0.5 - c.y * 0.5) * n);
+                    let [sx, sy, w, h] = piece.scissor.map(f64::from);
+                    (sx..sx + w).contains(&x) && (sy..sy + h).contains(&y)
+                })
+                .collect();
+            assert_eq!(held.len(), 1, "{key:?}");
+        }
+    }
+}
