@@ -53,11 +53,15 @@ fn sun_visibility(rel: vec3<f32>) -> f32 {
 // The shadow maps at `rel`: x the sun's visibility (as `sun_visibility`), y whether they hold
 // the shade between trees there (1 in the near cascade, 0 beyond it or without shadows).
 fn map_visibility(rel: vec3<f32>) -> vec2<f32> {
+    return cascade_visibility((frame.shadow_view_proj * vec4<f32>(rel, 1.0)).xyz, (frame.shadow_far_view_proj * vec4<f32>(rel, 1.0)).xyz);
+}
+
+// `map_visibility` at a point given by where it lies in the near and the far map (the maps
+// are orthographic, so a vertex shader may find both and let them be interpolated).
+fn cascade_visibility(p_near: vec3<f32>, p_far: vec3<f32>) -> vec2<f32> {
     if (frame.shadow.x < 0.5) {
         return vec2<f32>(1.0, 0.0);
     }
-    let p_near = frame.shadow_view_proj * vec4<f32>(rel, 1.0);
-    let p_far = frame.shadow_far_view_proj * vec4<f32>(rel, 1.0);
     // Across the near cascade's edge each point takes one cascade or the other, the near one
     // with the probability of its share, by a noise fixed to the far map's texels (so it stays
     // put on the ground): one filtered lookup a pixel, where a blend would cost two.
@@ -66,7 +70,7 @@ fn map_visibility(rel: vec3<f32>) -> vec2<f32> {
         near_share = region_share(p_near.xy, frame.shadow_near_region);
     }
     let use_near = near_share > texel_noise(p_far.xy);
-    let p = select(p_far.xyz, p_near.xyz, use_near);
+    let p = select(p_far, p_near, use_near);
     let layer = i32(select(frame.shadow_layers.y, frame.shadow_layers.x, use_near));
     let lit = filtered_shadow(p, layer, select(frame.shadow.w, frame.shadow.y, use_near));
     // Past the far cascade's region, shadows fade out.

@@ -68,6 +68,9 @@ struct TerrainOut {
     @location(2) height: f32,
     // Where the point lies on the heightmap's rectangle (0..1 east, north).
     @location(3) canopy_uv: vec2<f32>,
+    // Where it lies in the near and far shadow maps: orthographic, so exact when interpolated.
+    @location(4) shadow_near: vec3<f32>,
+    @location(5) shadow_far: vec3<f32>,
 };
 
 @vertex
@@ -84,6 +87,8 @@ fn vs_main(v: TerrainIn) -> TerrainOut {
     out.uv = (vec2<f32>(cell) + 0.5) / vec2<f32>(terrain.grid_size);
     out.height = h;
     out.canopy_uv = vec2<f32>(cell) / vec2<f32>(max(terrain.grid_size - vec2<u32>(1u), vec2<u32>(1u)));
+    out.shadow_near = (frame.shadow_view_proj * vec4<f32>(rel, 1.0)).xyz;
+    out.shadow_far = (frame.shadow_far_view_proj * vec4<f32>(rel, 1.0)).xyz;
     return out;
 }
 
@@ -164,9 +169,9 @@ fn fs_main(in: TerrainOut) -> @location(0) vec4<f32> {
     // Lambert sun plus the part of the sky a tilted surface sees: lighting::shade_terrain.
     var radiance: vec3<f32>;
     if (CANOPY == 1u) {
-        radiance = forest_on_ground(in, n, albedo, map_visibility(in.rel_pos));
+        radiance = forest_on_ground(in, n, albedo, cascade_visibility(in.shadow_near, in.shadow_far));
     } else {
-        let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * sun_visibility(in.rel_pos));
+        let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * cascade_visibility(in.shadow_near, in.shadow_far).x);
         let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z));
         radiance = albedo * (sun + sky) / PI;
     }

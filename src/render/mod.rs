@@ -396,8 +396,6 @@ impl Renderer {
             }
             passes.push((name, pass.finish()));
         }
-        let probe = timer.as_deref_mut().map(|t| t.pass("sky"));
-        passes.push(("sky", self.sky.record(encoder, targets, &self.frame_bind_group, probe)));
         let probe = timer.as_deref_mut().map(|t| t.pass("terrain"));
         passes.push(("terrain", self.terrain.record(encoder, targets, &self.frame_bind_group, probe)));
         let mut trees_by_mode = Vec::new();
@@ -407,6 +405,8 @@ impl Renderer {
             passes.push(("forest", work));
             trees_by_mode = by_mode;
         }
+        let probe = timer.as_deref_mut().map(|t| t.pass("sky"));
+        passes.push(("sky", self.sky.record(encoder, targets, &self.frame_bind_group, probe)));
         FrameStats { terrain, trees_drawn, passes, trees_by_mode }
     }
 

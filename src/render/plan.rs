@@ -31,7 +31,7 @@ impl RenderPlan {
     pub(super) fn for_scene(scene: &Scene, lightfields: usize) -> RenderPlan {
         let hm = &scene.terrain.heightmap;
         let chunks = &scene.terrain.chunks;
-        let mut passes = vec!["sky", "terrain"];
+        let mut passes = vec!["terrain"];
         let mut omitted = Vec::new();
         if scene.draws_trees() {
             passes.insert(0, "shadow");
@@ -53,6 +53,8 @@ impl RenderPlan {
                 scene.render.trees.name()
             ));
         }
+        // The sky last, where nothing nearer was drawn: the depth test skips the rest.
+        passes.push("sky");
         RenderPlan {
             passes,
             omitted,

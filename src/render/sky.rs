@@ -1,4 +1,5 @@
-//! The sky pass: clears the colour target and paints the sky and the sun behind everything.
+//! The sky pass, drawn last: the sky and the sun wherever the terrain and the trees left the
+//! depth cleared (infinitely far), so that the pixels they cover cost the sky nothing.
 
 use super::shaders::ShaderSet;
 
@@ -29,7 +30,15 @@ impl SkyPass {
                 buffers: &[],
             },
             primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: None,
+            // At depth 0, the reversed-Z far plane: it passes only where the depth is still the
+            // clear value, and llvmpipe skips every 4 × 4 stamp that is covered before shading.
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: super::DEPTH_FORMAT,
+                depth_write_enabled: Some(false),
+                depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
             multisample: wgpu::MultisampleState::default(),
             fragment: Some(wgpu::FragmentState {
                 module: &module,
@@ -43,8 +52,7 @@ impl SkyPass {
         SkyPass { pipeline }
     }
 
-    /// Records the pass into `encoder`: the sky over the whole viewport. Without a viewport
-    /// the colour target is cleared first; with one, what lies outside it is left alone.
+    /// Records the pass into `encoder`: the sky over what the viewport left empty.
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -52,22 +60,7 @@ impl SkyPass {
         frame_bind_group: &wgpu::BindGroup,
         probe: Option<crate::budget::PassProbe<'_>>,
     ) -> crate::budget::PassWork {
-        let color_attachments = [Some(wgpu::RenderPassColorAttachment {
-            view: targets.color,
-            depth_slice: None,
-            resolve_target: None,
-            ops: wgpu::Operations { load: if targets.viewport.is_some() { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::BLACK) }, store: wgpu::StoreOp::Store },
-        })];
-        let desc = wgpu::RenderPassDescriptor {
-            label: Some("sky"),
-            color_attachments: &color_attachments,
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        };
-        let mut pass = crate::budget::ProbedPass::begin(encoder, desc, probe);
-        targets.restrict(&mut pass);
+        let mut pass = super::begin_scene_pass(encoder, "sky", targets, wgpu::LoadOp::Load, probe);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.draw(0..3, 0..1);

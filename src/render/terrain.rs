@@ -349,7 +349,8 @@ impl TerrainPass {
         self.shadow[cascade].upload(queue, terrain, input, &Frustum::from_view_proj(sun_view_proj), settings, &self.lods);
     }
 
-    /// Records the pass: loads `color` (the sky), clears `depth`, draws the prepared chunks.
+    /// Records the pass: loads `color` (the sky, drawn after, covers what it leaves), clears
+    /// `depth`, draws the prepared chunks.
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
