@@ -37,6 +37,8 @@ struct Frame {
     shadow_near_region: vec4<f32>,
     // The same for the far cascade, fading to no shadow.
     shadow_far_region: vec4<f32>,
+    // xy: the picture's top left pixel in the target (its viewport's).
+    pixel_origin: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -109,10 +111,15 @@ fn canopy_weight(distance_m: f32, fade: vec2<f32>) -> f32 {
 }
 
 
-// Interleaved gradient noise (as `dither`) on the far map's texel grid at clip point p.
+// Interleaved gradient noise (Jimenez 2014) on a grid of whole coordinates: a threshold in
+// [0, 1) per cell that neighbours do not share.
+fn grid_noise(cell: vec2<f32>) -> f32 {
+    return fract(52.9829189 * fract(dot(cell, vec2<f32>(0.06711056, 0.00583715))));
+}
+
+// `grid_noise` on the far map's texel grid at clip point p.
 fn texel_noise(p: vec2<f32>) -> f32 {
-    let texel = floor(p * (0.5 / frame.shadow.z));
-    return fract(52.9829189 * fract(dot(texel, vec2<f32>(0.06711056, 0.00583715))));
+    return grid_noise(floor(p * (0.5 / frame.shadow.z)));
 }
 
 // How much a cascade serves clip-space point p of its map: 1 inside its region r (centre xy,

@@ -38,6 +38,10 @@ struct ProxyOut {
     @location(7) @interpolate(flat) eye_weights: vec3<f32>,
     @location(8) @interpolate(flat) sun_views: vec3<u32>,
     @location(9) @interpolate(flat) sun_weights: vec3<f32>,
+    // A silhouette card's point in its view's image (0..1; other proxies leave it 0): the
+    // card lies in the view's plane, where the image coordinates are affine, so interpolation
+    // gives them exactly.
+    @location(10) card_uv: vec2<f32>,
 };
 
 // Corner `k` (0..36) of the cube [-1, 1]^3, triangles counter-clockwise seen from outside.
@@ -115,7 +119,9 @@ fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, eye: View
     var corners = array<vec2<f32>, 6>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
     let c = mix(lo, hi, corners[k % 6u]);
     let local = c.x * f.right.xyz + c.y * f.up.xyz;
-    return proxy_vertex_seeing(inst, sphere, sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw), eye, sun);
+    var out = proxy_vertex_seeing(inst, sphere, sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw), eye, sun);
+    out.card_uv = vec2<f32>(c.x * 0.5 + 0.5, 0.5 - c.y * 0.5);
+    return out;
 }
 
 // A distant billboard: the silhouette card of the view nearest the eye.
@@ -492,6 +498,9 @@ fn trace(w: ViewWeights, towards_viewer: vec3<f32>) -> Hit {
     }
     var h: Hit;
     if (MODE == 1u) {
+        // The level the far mode's cards read, so that past the crossfade the two are one.
+        let plane = billboard_plane(w);
+        g_lod = whole_level(g_lod, view_uv(u32(plane.x), g_eye + max(plane.y, 0.0) * g_ray));
         h = reconstruct_billboard(w);
     } else if (MODE == 2u) {
         h = reconstruct_iterative(w, t_start, t_in, t_out);
@@ -511,6 +520,25 @@ fn begin_ray(in: ProxyOut) {
     g_alpha_cut = alpha_cut(in.lod);
 }
 
+// The same for a distant billboard's card, reading one whole mip level: the level below the
+// tree's or the one above, by a dither fixed to the card's texels, in proportion to how near
+// each is (so that the two blend on average, a tree crosses from one to the next smoothly as
+// it recedes, and the pattern stays on the tree as it moves across the screen). Trilinear
+// filtering would read both, and llvmpipe skips the second only where every pixel of a stamp
+// reads a whole level: so each of the card's fetches (its coverage in the depth pass, its
+// colour, depth and the sun's path) costs about half as much.
+fn begin_card_ray(in: ProxyOut) {
+    begin_ray(in);
+    g_lod = whole_level(in.lod, in.card_uv);
+}
+
+// The whole mip level a billboard reads at image point `uv` of its view, for a tree at
+// level `lod` (see `begin_card_ray`).
+fn whole_level(lod: f32, uv: vec2<f32>) -> f32 {
+    let texels = f32(species.counts.w) * exp2(-floor(lod));
+    return floor(lod + grid_noise(floor(uv * texels)));
+}
+
 // The lit colour of the tree point the ray met (`h`), and its clip-space position.
 struct Shaded {
     colour: vec4<f32>,
@@ -528,9 +556,9 @@ fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     let sun_views = ViewWeights(in.sun_views, in.sun_weights);
     var path: f32;
     if (distant) {
-        path = view_light_path(local, sun_views.views[nearest_view(sun_views)], in.lod).x * species.sphere.w;
+        path = view_light_path(local, sun_views.views[nearest_view(sun_views)], g_lod).x * species.sphere.w;
     } else {
-        path = light_path(local, sun_views, in.lod) * species.sphere.w;
+        path = light_path(local, sun_views, g_lod) * species.sphere.w;
     }
     let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
@@ -575,7 +603,7 @@ fn fs_card_depth(in: ProxyOut) {
     if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
         discard;
     }
-    begin_ray(in);
+    begin_card_ray(in);
     if (!billboard_covers(ViewWeights(in.eye_views, in.eye_weights))) {
         discard;
     }
@@ -584,7 +612,7 @@ fn fs_card_depth(in: ProxyOut) {
 // The colour pass after `fs_card_depth`: only pixels it kept pass the equal test.
 @fragment
 fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
-    begin_ray(in);
+    begin_card_ray(in);
     let h = reconstruct_billboard(ViewWeights(in.eye_views, in.eye_weights));
     return shade(in, h, true).colour;
 }
@@ -597,7 +625,8 @@ fn fs_shadow_card(in: ProxyOut) {
     let w = ViewWeights(in.sun_views, in.sun_weights);
     let local = unrotate_yaw(in.rel_pos - in.centre, in.yaw) / in.radius;
     let view = w.views[nearest_view(w)];
-    let coverage = textureSampleLevel(lf_colour, lf_sampler, view_uv(view, local), i32(view), in.lod).a;
+    // The nearest whole level: one level read, not two (see `begin_card_ray`).
+    let coverage = textureSampleLevel(lf_colour, lf_sampler, view_uv(view, local), i32(view), round(in.lod)).a;
     if (coverage < alpha_cut(in.lod)) {
         discard;
     }

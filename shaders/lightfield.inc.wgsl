@@ -54,9 +54,11 @@ fn mip_level(centre: vec3<f32>, radius: f32) -> f32 {
     return max(log2(max(local_per_pixel * texels_per_unit, 1e-6)), 0.0);
 }
 
-// Interleaved gradient noise (Jimenez 2014): a stable dither threshold per pixel.
+// A stable dither threshold per pixel of the picture (`pixel` in the target, as
+// @builtin(position) gives it; the picture's own pixels count from its viewport's corner, so
+// that a view in a viewport dithers as it does alone).
 fn dither(pixel: vec2<f32>) -> f32 {
-    return fract(52.9829189 * fract(dot(pixel, vec2<f32>(0.06711056, 0.00583715))));
+    return grid_noise(pixel - frame.pixel_origin.xy);
 }
 
 // Whether a pixel of a tree at `distance` metres is dithered away as the forest fades out

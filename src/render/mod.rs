@@ -354,7 +354,7 @@ impl Renderer {
         let shadows = scene.draws_trees() && crate::lighting::lighting(&input.sun).sun_irradiance.max_element() > 0.0;
         let size = targets.view_size();
         let jobs = if shadows { self.plan_shadows(scene, input, size) } else { [None, None] };
-        self.write_frame_uniforms(queue, input, size, shadows);
+        self.write_frame_uniforms(queue, input, targets, shadows);
         let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, size, forest_fade(&self.settings, scene));
         let trees_drawn = self.prepare_forest(queue, scene, input, size);
         let mut passes = Vec::new();
@@ -423,7 +423,7 @@ impl Renderer {
         timer: Option<&mut GpuTimer>,
     ) -> u64 {
         // The trees alone carry no shadows: nothing else is drawn to cast them.
-        self.write_frame_uniforms(queue, input, targets.view_size(), false);
+        self.write_frame_uniforms(queue, input, targets, false);
         let drawn = self.prepare_forest(queue, scene, input, targets.view_size());
         if let Some(forest) = &self.forest {
             let probe = timer.map(|t| t.pass("forest"));
@@ -488,8 +488,11 @@ impl Renderer {
     }
 
     /// Writes the frame's uniforms, with `shadows` the cascades it samples.
-    fn write_frame_uniforms(&self, queue: &wgpu::Queue, input: &FrameInput, size: (u32, u32), shadows: bool) {
-        let mut uniforms = FrameUniforms::new(input, &self.settings, size);
+    fn write_frame_uniforms(&self, queue: &wgpu::Queue, input: &FrameInput, targets: &RenderTargets<'_>, shadows: bool) {
+        let mut uniforms = FrameUniforms::new(input, &self.settings, targets.view_size());
+        if let Some([x, y, _, _]) = targets.viewport {
+            uniforms.pixel_origin = [x as f32, y as f32, 0.0, 0.0];
+        }
         if shadows {
             let mut matrices = [glam::Mat4::IDENTITY.to_cols_array_2d(); shadow::CASCADES];
             let mut biases = [0.0f32; shadow::CASCADES];

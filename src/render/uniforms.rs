@@ -32,6 +32,9 @@ pub struct FrameUniforms {
     pub shadow_layers: [f32; 4],
     pub shadow_near_region: [f32; 4],
     pub shadow_far_region: [f32; 4],
+    /// The picture's top left pixel in the target (its viewport's): dithers are fixed to the
+    /// picture, so a view in a viewport is the picture it is alone.
+    pub pixel_origin: [f32; 4],
 }
 
 fn vec4(v: Vec3) -> [f32; 4] {
@@ -76,6 +79,7 @@ impl FrameUniforms {
             shadow_layers: [-1.0; 4],
             shadow_near_region: [0.0; 4],
             shadow_far_region: [0.0; 4],
+            pixel_origin: [0.0; 4],
         }
     }
 }
