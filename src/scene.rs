@@ -165,6 +165,14 @@ impl Scene {
         !self.trees.is_empty() || self.streams_forest()
     }
 
+    /// The tallest tree the scene may draw, metres: of its placed trees and its scattered
+    /// layers (their height grown by the whole variation); 0 without trees.
+    pub fn tallest_tree_m(&self) -> f64 {
+        let placed = self.trees.iter().map(|t| t.height);
+        let scattered = self.forest.iter().map(|l| l.height_m * (1.0 + l.height_variation.max(0.0)));
+        placed.chain(scattered).fold(0.0, f64::max)
+    }
+
     /// Whether the scattered forest is drawn (it has layers and a positive distance).
     pub fn streams_forest(&self) -> bool {
         !self.forest.is_empty() && self.render.forest_distance_m > 0.0

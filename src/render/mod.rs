@@ -454,9 +454,10 @@ impl Renderer {
         // for where it will be when they end.
         let per_frame = self.shadow_centre.map_or(glam::DVec3::ZERO, |last| nadir - last);
         self.shadow_centre = Some(nadir);
+        let tallest = scene.tallest_tree_m();
         let mut jobs = [None, None];
         for (k, extent) in extents.into_iter().enumerate() {
-            let wanted = shadow_cache::CascadeKey::wanted(nadir, sun, extent, depth);
+            let wanted = shadow_cache::CascadeKey::wanted(nadir, sun, extent, depth).casting_up_to(tallest);
             self.cascades_used[k] = k + 1 == shadow::CASCADES || sees_ground_inside(scene, input, size, self.settings.draw_distance_m, &wanted);
             if self.cascades_used[k] {
                 let bands = wanted.refresh_bands(per_frame, shadow::REFRESH_BANDS[k]);

@@ -24,8 +24,8 @@ const STEPS_PER_SIDE: f64 = STEPS as f64;
 const TEXELS_PER_STEP: u32 = SHADOW_SIZE / STEPS;
 /// The most steps a map scrolls in one frame; a camera that jumps farther gets a new map.
 const SCROLL_STEPS: i64 = 4;
-/// The tallest caster the sun's tolerance is sized for, metres: its shadow moves less than
-/// half a texel between refreshes.
+/// The tallest caster the sun's tolerance is sized for, metres, unless the scene says
+/// (`CascadeKey::casting_up_to`): its shadow moves less than half a texel between refreshes.
 const TALLEST_CASTER_M: f64 = 40.0;
 /// How far (in steps, and in sun tolerances) a kept map may lag the frame while its successor
 /// is drawn; beyond that it is redrawn at once.
@@ -60,15 +60,23 @@ pub struct CascadeKey {
     pub depth_m: f64,
     /// The world point the key was wanted for (the map is centred on it, to a step).
     pub seen_from: DVec3,
+    /// The tallest caster, metres: the sun's tolerance keeps its shadow within half a texel.
+    pub tallest_m: f64,
 }
 
 impl CascadeKey {
     /// The key a map centred on world point `camera` wants, with the sun towards `sun`.
     pub fn wanted(camera: DVec3, sun: DVec3, extent_m: f64, depth_m: f64) -> Self {
         let sun = DVec3::new(sun.x, sun.y, sun.z.max(1e-3)).normalize();
-        let mut key = CascadeKey { anchor: DVec3::ZERO, sun, extent_m, depth_m, seen_from: camera };
+        let mut key = CascadeKey { anchor: DVec3::ZERO, sun, extent_m, depth_m, seen_from: camera, tallest_m: TALLEST_CASTER_M };
         key.anchor = key.anchor_for(camera);
         key
+    }
+
+    /// The same key for a scene whose casters are at most `tallest_m` tall (at least 1 m):
+    /// lower trees let the sun turn farther before their shadows move half a texel.
+    pub fn casting_up_to(self, tallest_m: f64) -> Self {
+        CascadeKey { tallest_m: tallest_m.max(1.0), ..self }
     }
 
     /// The anchor this key's sun frame snaps `camera` to: whole steps across the map, and
@@ -124,7 +132,7 @@ impl CascadeKey {
     /// half a texel: it moves by h·δ / sin²(elevation) on the ground.
     fn sun_tolerance(&self) -> f64 {
         let sin_e = self.sun.z.clamp(1e-3, 1.0);
-        0.5 * self.texel_m() * sin_e * sin_e / TALLEST_CASTER_M
+        0.5 * self.texel_m() * sin_e * sin_e / self.tallest_m
     }
 
     fn same_frame(&self, other: &CascadeKey) -> bool {
@@ -137,7 +145,7 @@ impl CascadeKey {
         let lead = per_frame * f64::from(frames);
         let most = LEAD_STEPS * self.step_m();
         let lead = if lead.length() > most { lead * (most / lead.length()) } else { lead };
-        CascadeKey::wanted(self.seen_from + lead, self.sun, self.extent_m, self.depth_m)
+        CascadeKey::wanted(self.seen_from + lead, self.sun, self.extent_m, self.depth_m).casting_up_to(self.tallest_m)
     }
 
     /// The bands (at most `most`) to spread a refresh over for a camera moving `per_frame`
@@ -439,6 +447,17 @@ mod tests {
         let tol = key(45.0, 5_000.0).sun_tolerance().to_degrees();
         let job = c.advance(&key(45.0 + 1.5 * tol, 5_000.0), &key(45.0 + 1.5 * tol, 5_000.0), 4).unwrap();
         assert_eq!(job, ShadowJob::band(job.layer, job.key, 0, 4));
+    }
+
+    #[test]
+    fn lower_casters_let_the_sun_turn_farther_before_a_refresh() {
+        let key = |e: f64| CascadeKey::wanted(DVec3::new(0.0, 0.0, 900.0), sun(e, 200.0), 600.0, 4400.0);
+        let (tall, low) = (key(40.0), key(40.0).casting_up_to(20.0));
+        assert!((low.sun_tolerance() / tall.sun_tolerance() - 2.0).abs() < 1e-12);
+        let turned = 40.0 + 1.5 * tall.sun_tolerance().to_degrees();
+        assert!(!tall.serves(&key(turned)), "40 m casters: a refresh");
+        assert!(low.serves(&key(turned).casting_up_to(20.0)), "20 m casters: the map still serves");
+        assert_eq!(key(40.0).casting_up_to(0.0).tallest_m, 1.0, "no trees: a metre");
     }
 
     #[test]
