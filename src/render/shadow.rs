@@ -15,7 +15,7 @@ pub const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float
 pub const CASCADES: usize = 2;
 
 /// Frames a refresh of each cascade's map is spread over, a band a frame: near, far.
-pub const REFRESH_BANDS: [u32; CASCADES] = [8, 16];
+pub const REFRESH_BANDS: [u32; CASCADES] = [12, 16];
 
 /// Array layers: two per cascade, cascade k's are 2k and 2k + 1.
 pub const LAYERS: usize = 2 * CASCADES;

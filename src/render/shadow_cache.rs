@@ -149,10 +149,12 @@ impl CascadeKey {
     }
 
     /// The bands (at most `most`) to spread a refresh over for a camera moving `per_frame`
-    /// metres a frame: few enough that the camera moves no more than `ahead` can lead it by
-    /// while the refresh is drawn, so that refreshes keep up with it.
+    /// metres a frame: few enough that the camera moves no more than `ahead` can lead it by,
+    /// and a step more, while the refresh is drawn. The successor then swaps in at most a step
+    /// behind the camera, which a kept map may be (the scrolls catch it up), and the frames
+    /// the scrolls take from the bands leave it under the lag `covers` allows.
     pub fn refresh_bands(&self, per_frame: DVec3, most: u32) -> u32 {
-        let frames = LEAD_STEPS * self.step_m() / per_frame.length().max(1e-9);
+        let frames = (LEAD_STEPS + 1.0) * self.step_m() / per_frame.length().max(1e-9);
         (frames.floor().min(f64::from(most)) as u32).max(1)
     }
 
@@ -413,8 +415,8 @@ mod tests {
         let (mut whole, mut strips, mut swaps) = (0, 0, 0);
         for k in 0..600 {
             let wanted = at(k);
-            let bands = wanted.refresh_bands(per_frame, 8);
-            assert_eq!(bands, 6, "56.25 m of lead at most: 6 bands of 8.8 m");
+            let bands = wanted.refresh_bands(per_frame, 12);
+            assert_eq!(bands, 10, "56.25 m of lead and a 37.5 m step at most: 10 bands of 8.8 m");
             let before = c.front().map(|(l, _)| l);
             if let Some(job) = c.advance(&wanted, &wanted.ahead(per_frame, bands), bands) {
                 whole += usize::from(is_whole(&job));
