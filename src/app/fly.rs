@@ -157,9 +157,13 @@ impl<'a> Flight<'a> {
     }
 
     /// Renders frame `k` with every forest tile it needs streamed in first (not a few a
-    /// frame), as a single frame out of sequence should look; returns its colour.
+    /// frame) and its shadow maps drawn for it, as a single frame out of sequence should look;
+    /// returns its colour. A kept map may lag a flight by a few tolerances of the sun while its
+    /// successor is drawn, and after a jump it could scroll over instead, with the sun of the
+    /// last frame rendered (at a low sun the hills' long shadows show it).
     pub fn settled_frame(&mut self, k: u64) -> image::RgbaImage {
         self.renderer.stream_forest_now(self.scene, &self.scene.frame_input(k));
+        self.renderer.invalidate_shadows();
         self.frame(k);
         self.image()
     }
