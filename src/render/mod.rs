@@ -433,7 +433,8 @@ impl Renderer {
     }
 
     /// Decides which cascades this frame samples and what each draws: nothing while its map
-    /// still serves, else a band of its successor (or all of it when nothing can be sampled).
+    /// still serves, else the strip a scrolled map gains or a band of its successor (or all
+    /// of a new map when nothing can be sampled).
     fn plan_shadows(&mut self, scene: &Scene, input: &FrameInput, size: (u32, u32)) -> [Option<shadow_job::ShadowJob>; shadow::CASCADES] {
         // The far cascade spans the streamed forest (or 400 m) each side of the camera, the
         // near one 300 m, inside it (less what a kept map may lag).
