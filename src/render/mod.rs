@@ -472,8 +472,8 @@ impl Renderer {
     /// terrain chunks and the trees inside its rectangle.
     fn prepare_shadow_job(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), k: usize, job: &shadow_job::ShadowJob) {
         let camera = input.camera.position;
+        let mut sun_view = FrameUniforms::new(input, &self.settings, size);
         for (i, piece) in job.pieces().iter().enumerate() {
-            let mut sun_view = FrameUniforms::new(input, &self.settings, size);
             sun_view.view_proj = piece.view_proj(&job.key, camera).as_mat4().to_cols_array_2d();
             queue.write_buffer(&self.shadow_frame_buffers[k * SHADOW_PIECES + i], 0, bytemuck::bytes_of(&sun_view));
         }

@@ -201,10 +201,14 @@ impl CascadeKey {
     /// How many steps (right, up) of this map's own frame the anchor `wanted` would have lies
     /// from this map's.
     pub fn lag_steps(&self, wanted: &CascadeKey) -> (i64, i64) {
-        let lag = self.anchor_for(wanted.seen_from) - self.anchor;
+        self.across_steps(self.anchor_for(wanted.seen_from) - self.anchor)
+    }
+
+    /// Vector `v`'s components across this map's sun (right, up), in whole steps.
+    fn across_steps(&self, v: DVec3) -> (i64, i64) {
         let basis = view_basis(self.sun);
-        let steps = |v: f64| (v / self.step_m()).round() as i64;
-        (steps(lag.dot(basis.right)), steps(lag.dot(basis.up)))
+        let steps = |d: f64| (d / self.step_m()).round() as i64;
+        (steps(v.dot(basis.right)), steps(v.dot(basis.up)))
     }
 
     /// The same along the sun, in depth steps.
@@ -217,9 +221,7 @@ impl CascadeKey {
     /// texels are fixed to the world, column c holding the points `c` texels right of the
     /// sun frame's origin (modulo the map's size), row r those `r` texels down from it.
     pub fn texel_offset(&self) -> (u32, u32) {
-        let basis = view_basis(self.sun);
-        let steps = |v: f64| (v / self.step_m()).round() as i64;
-        let (x, y) = (steps(self.anchor.dot(basis.right)), steps(self.anchor.dot(basis.up)));
+        let (x, y) = self.across_steps(self.anchor);
         let texels = |s: i64| (s * i64::from(TEXELS_PER_STEP)).rem_euclid(i64::from(SHADOW_SIZE)) as u32;
         (texels(x), texels(-y))
     }
