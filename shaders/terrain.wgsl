@@ -1,5 +1,8 @@
-// Terrain: chunk templates instanced per chunk, heights read from a texture, lit by the sun
-// and the sky, hazed with distance.
+// Terrain: chunk templates instanced per chunk, heights read from a texture, drawn into the
+// depth alone; then one full-screen pass lights every pixel the depth holds ground in, by the
+// sun and the sky, hazed with distance. llvmpipe shades a 4×4 stamp once for each triangle that
+// touches it, and distant triangles are thin: shaded while drawn, the ground ran its lighting
+// about four times a pixel; deferred, once.
 
 // Keep in sync with `TerrainUniforms` in src/render/terrain.rs.
 struct TerrainParams {
@@ -10,7 +13,8 @@ struct TerrainParams {
     height_min: f32,
     // 1 / (max - min) of the scenario's height range; 0 for flat terrain.
     height_inv_range: f32,
-    _pad: vec2<f32>,
+    // The camera less the heightmap's south-west corner (east, north), metres: this frame's.
+    camera_on_grid: vec2<f32>,
 };
 
 @group(1) @binding(0) var<uniform> terrain: TerrainParams;
@@ -61,35 +65,72 @@ struct TerrainIn {
     @location(3) skirt_depth: f32,
 };
 
-struct TerrainOut {
-    @builtin(position) position: vec4<f32>,
-    @location(0) rel_pos: vec3<f32>,
-    @location(1) uv: vec2<f32>,
-    @location(2) height: f32,
-    // Where the point lies on the heightmap's rectangle (0..1 east, north).
-    @location(3) canopy_uv: vec2<f32>,
-    // Where it lies in the near and far shadow maps: orthographic, so exact when interpolated.
-    @location(4) shadow_near: vec3<f32>,
-    @location(5) shadow_far: vec3<f32>,
-};
-
-@vertex
-fn vs_main(v: TerrainIn) -> TerrainOut {
+// The template vertex `v` relative to the camera, metres.
+fn template_point(v: TerrainIn) -> vec3<f32> {
     let cell = min(v.cell_origin + v.cell.xy, terrain.grid_size - vec2<u32>(1u));
     let local = vec2<f32>(cell - v.cell_origin) * terrain.spacing;
     let h = textureLoad(heights, vec2<i32>(cell), 0).r;
     let z = h - f32(v.cell.z) * v.skirt_depth;
     // Both terms are small: positions never leave the camera's neighbourhood in f32.
-    let rel = vec3<f32>(v.rel_origin + local, z - frame.camera_z);
-    var out: TerrainOut;
-    out.position = frame.view_proj * vec4<f32>(rel, 1.0);
-    out.rel_pos = rel;
-    out.uv = (vec2<f32>(cell) + 0.5) / vec2<f32>(terrain.grid_size);
-    out.height = h;
-    out.canopy_uv = vec2<f32>(cell) / vec2<f32>(max(terrain.grid_size - vec2<u32>(1u), vec2<u32>(1u)));
-    out.shadow_near = (frame.shadow_view_proj * vec4<f32>(rel, 1.0)).xyz;
-    out.shadow_far = (frame.shadow_far_view_proj * vec4<f32>(rel, 1.0)).xyz;
+    return vec3<f32>(v.rel_origin + local, z - frame.camera_z);
+}
+
+// The depth of the camera's view, or of the sun's in the shadow passes: position only.
+@vertex
+fn vs_depth(v: TerrainIn) -> @builtin(position) vec4<f32> {
+    return frame.view_proj * vec4<f32>(template_point(v), 1.0);
+}
+
+// The scene's depth, which the depth pass wrote (read-only in the shading pass).
+@group(2) @binding(0) var scene_depth: texture_depth_2d;
+
+struct ShadeOut {
+    @builtin(position) position: vec4<f32>,
+    @location(0) ndc: vec2<f32>,
+};
+
+// A full-screen triangle on the far plane (reversed Z: depth 0), whose depth test (Less)
+// passes wherever the depth pass drew ground: the sky's pixels are skipped before shading.
+@vertex
+fn vs_shade(@builtin(vertex_index) index: u32) -> ShadeOut {
+    // Vertices (-1,-1), (3,-1), (-1,3) cover the screen.
+    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
+    let ndc = uv * 2.0 - 1.0;
+    var out: ShadeOut;
+    out.position = vec4<f32>(ndc, 0.0, 1.0);
+    out.ndc = ndc;
     return out;
+}
+
+// A point of the ground the camera sees.
+struct Ground {
+    // Relative to the camera, metres.
+    rel_pos: vec3<f32>,
+    // Where it lies on the heightmap's texels (0..1 east, north, texel centres at the samples).
+    uv: vec2<f32>,
+    // Metres above sea level.
+    height: f32,
+    // Where it lies on the heightmap's rectangle (0..1 east, north).
+    canopy_uv: vec2<f32>,
+    // Where it lies in the near and far shadow maps.
+    shadow_near: vec3<f32>,
+    shadow_far: vec3<f32>,
+};
+
+// The ground point at clip position `ndc` and depth `depth`, relative to the camera.
+fn ground_at(ndc: vec2<f32>, depth: f32) -> Ground {
+    let p = frame.inv_view_proj * vec4<f32>(ndc, depth, 1.0);
+    let rel = p.xyz / p.w;
+    // Continuous sample coordinates: sample (i, j) lies at (i, j).
+    let grid = (rel.xy + terrain.camera_on_grid) / terrain.spacing;
+    var g: Ground;
+    g.rel_pos = rel;
+    g.uv = (grid + 0.5) / vec2<f32>(terrain.grid_size);
+    g.height = rel.z + frame.camera_z;
+    g.canopy_uv = grid / vec2<f32>(max(terrain.grid_size - vec2<u32>(1u), vec2<u32>(1u)));
+    g.shadow_near = (frame.shadow_view_proj * vec4<f32>(rel, 1.0)).xyz;
+    g.shadow_far = (frame.shadow_far_view_proj * vec4<f32>(rel, 1.0)).xyz;
+    return g;
 }
 
 const PI: f32 = 3.14159265;
@@ -123,7 +164,7 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 //   and δ from their light fields, the neighbours' shade and depth of `stand_statistics`, and
 //   their own crown's transmittance averaged over the visible side: the (1 + v·l) / 2 of it
 //   that faces the sun is lit directly, the rest through the crown's diameter (2r).
-fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>) -> vec3<f32> {
+fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>) -> vec3<f32> {
     let e = textureSample(canopy_density, canopy_sampler, in.canopy_uv);
     let d = e * e * canopy.density_scale;
     let dist = length(in.rel_pos);
@@ -162,7 +203,8 @@ fn forest_on_ground(in: TerrainOut, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f
 }
 
 @fragment
-fn fs_main(in: TerrainOut) -> @location(0) vec4<f32> {
+fn fs_shade(pixel: ShadeOut) -> @location(0) vec4<f32> {
+    let in = ground_at(pixel.ndc, textureLoad(scene_depth, vec2<i32>(pixel.position.xy), 0));
     let n = normalize(textureSample(normals, normal_sampler, in.uv).xyz);
     let altitude = (in.height - terrain.height_min) * terrain.height_inv_range;
     let albedo = terrain_albedo(altitude, n.z);

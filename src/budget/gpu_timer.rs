@@ -105,17 +105,29 @@ impl GpuTimer {
     /// # Panics
     /// If more than 16 passes are timed in one frame (a programming error).
     pub fn pass(&mut self, name: &'static str) -> PassProbe<'_> {
-        let index = self.names.len() as u32;
-        assert!(index < MAX_PASSES, "more than {MAX_PASSES} timed passes in one frame");
-        self.names.push(name);
-        PassProbe {
-            timestamp_writes: wgpu::RenderPassTimestampWrites {
-                query_set: &self.queries,
-                beginning_of_pass_write_index: Some(2 * index),
-                end_of_pass_write_index: Some(2 * index + 1),
-            },
-            statistics: self.statistics.as_ref().map(|s| (&s.queries, index)),
-        }
+        let [probe] = self.passes([name]);
+        probe
+    }
+
+    /// The probes of the next `N` passes, in order, for passes that one step records together.
+    ///
+    /// # Panics
+    /// As [`GpuTimer::pass`].
+    pub fn passes<const N: usize>(&mut self, names: [&'static str; N]) -> [PassProbe<'_>; N] {
+        let first = self.names.len() as u32;
+        assert!(first + N as u32 <= MAX_PASSES, "more than {MAX_PASSES} timed passes in one frame");
+        self.names.extend(names);
+        std::array::from_fn(|k| {
+            let index = first + k as u32;
+            PassProbe {
+                timestamp_writes: wgpu::RenderPassTimestampWrites {
+                    query_set: &self.queries,
+                    beginning_of_pass_write_index: Some(2 * index),
+                    end_of_pass_write_index: Some(2 * index + 1),
+                },
+                statistics: self.statistics.as_ref().map(|s| (&s.queries, index)),
+            }
+        })
     }
 
     /// Records the resolve of this frame's timestamps and statistics (read them with

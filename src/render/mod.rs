@@ -51,7 +51,8 @@ pub struct FrameInput {
 pub struct RenderTargets<'a> {
     /// Colour target, of the format the renderer was created for.
     pub color: &'a wgpu::TextureView,
-    /// Depth target, [`DEPTH_FORMAT`], same size.
+    /// Depth target, [`DEPTH_FORMAT`], same size, with `TEXTURE_BINDING` among its usages
+    /// (the terrain's lighting reads the depth its first pass wrote).
     pub depth: &'a wgpu::TextureView,
     /// Size of both, pixels.
     pub size: (u32, u32),
@@ -76,13 +77,13 @@ impl RenderTargets<'_> {
     }
 }
 
-/// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`), in
-/// the viewport, measured by `probe`.
+/// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`; `None`:
+/// read-only, so that the pass may also sample it), in the viewport, measured by `probe`.
 fn begin_scene_pass<'e>(
     encoder: &'e mut wgpu::CommandEncoder,
     label: &str,
     targets: &RenderTargets<'_>,
-    depth_load: wgpu::LoadOp<f32>,
+    depth_load: Option<wgpu::LoadOp<f32>>,
     probe: Option<PassProbe<'_>>,
 ) -> ProbedPass<'e> {
     let color_attachments = [Some(wgpu::RenderPassColorAttachment {
@@ -96,7 +97,7 @@ fn begin_scene_pass<'e>(
         color_attachments: &color_attachments,
         depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
             view: targets.depth,
-            depth_ops: Some(wgpu::Operations { load: depth_load, store: wgpu::StoreOp::Store }),
+            depth_ops: depth_load.map(|load| wgpu::Operations { load, store: wgpu::StoreOp::Store }),
             stencil_ops: None,
         }),
         timestamp_writes: None,
@@ -396,8 +397,13 @@ impl Renderer {
             }
             passes.push((name, pass.finish()));
         }
-        let probe = timer.as_deref_mut().map(|t| t.pass("terrain"));
-        passes.push(("terrain", self.terrain.record(encoder, targets, &self.frame_bind_group, probe)));
+        let probes = match timer.as_deref_mut() {
+            Some(t) => t.passes(["terrain", "terrain_shade"]).map(Some),
+            None => [None, None],
+        };
+        let [depth, shade] = self.terrain.record(encoder, targets, &self.frame_bind_group, probes);
+        passes.push(("terrain", depth));
+        passes.push(("terrain_shade", shade));
         let mut trees_by_mode = Vec::new();
         if let Some(forest) = &self.forest {
             let probe = timer.as_deref_mut().map(|t| t.pass("forest"));

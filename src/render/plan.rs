@@ -31,7 +31,8 @@ impl RenderPlan {
     pub(super) fn for_scene(scene: &Scene, lightfields: usize) -> RenderPlan {
         let hm = &scene.terrain.heightmap;
         let chunks = &scene.terrain.chunks;
-        let mut passes = vec!["terrain"];
+        // The terrain's depth, then its light where that depth holds ground.
+        let mut passes = vec!["terrain", "terrain_shade"];
         let mut omitted = Vec::new();
         if scene.draws_trees() {
             passes.insert(0, "shadow");

@@ -17,7 +17,8 @@ struct TerrainUniforms {
     grid_size: [u32; 2],
     height_min: f32,
     height_inv_range: f32,
-    _pad: [f32; 2],
+    /// This frame's camera less the heightmap's south-west corner, metres.
+    camera_on_grid: [f32; 2],
 }
 
 /// Per-instance data of one chunk; matches `TerrainIn` locations 1–3.
@@ -37,12 +38,21 @@ struct LodMesh {
 
 /// Terrain pipeline and GPU resources.
 pub struct TerrainPass {
-    pipeline: wgpu::RenderPipeline,
-    /// Depth only, into the sun's shadow map.
-    shadow_pipeline: wgpu::RenderPipeline,
+    pipelines: TerrainPipelines,
     /// The terrain's own bind group layout, for rebuilding the pipelines.
     layout: wgpu::BindGroupLayout,
     bind_group: wgpu::BindGroup,
+    /// The host's device (a shared handle), for the bind group of each depth target it hands in.
+    device: wgpu::Device,
+    /// The layout of the shading pass's view of the scene's depth.
+    depth_layout: wgpu::BindGroupLayout,
+    /// The host's depth target last shaded from, and its bind group (made again when the host
+    /// hands in another).
+    depth_group: Option<(wgpu::TextureView, wgpu::BindGroup)>,
+    params: wgpu::Buffer,
+    params_data: TerrainUniforms,
+    /// The heightmap's south-west corner, metres.
+    grid_origin: DVec2,
     lods: Vec<LodMesh>,
     /// The chunks the camera sees this frame.
     view: ChunkSet,
@@ -52,6 +62,16 @@ pub struct TerrainPass {
     texture_bytes: u64,
     /// The far forest drawn on the ground beyond the impostors.
     canopy: CanopyLayer,
+}
+
+/// The terrain's pipelines.
+pub struct TerrainPipelines {
+    /// Depth only, into the camera's view.
+    depth: wgpu::RenderPipeline,
+    /// Depth only, into the sun's shadow map.
+    shadow: wgpu::RenderPipeline,
+    /// The full-screen pass that lights the ground the depth holds.
+    shade: wgpu::RenderPipeline,
 }
 
 /// A set of chunks to draw: their instances and each level's range of them.
@@ -173,12 +193,13 @@ impl TerrainPass {
             grid_size: [hm.width as u32, hm.height as u32],
             height_min: height_range.0 as f32,
             height_inv_range: if range > 1e-6 { (1.0 / range) as f32 } else { 0.0 },
-            _pad: [0.0; 2],
+            camera_on_grid: [0.0; 2],
         };
+        let params_data = params;
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("terrain params"),
             contents: bytemuck::bytes_of(&params),
-            usage: wgpu::BufferUsages::UNIFORM,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
@@ -229,12 +250,39 @@ impl TerrainPass {
                 }
             })
             .collect();
-        let pipeline = Self::pipeline(device, frame_layout, &layout, Some(format), shaders, canopy.drawn);
-        let shadow_pipeline = Self::pipeline(device, frame_layout, &layout, None, shaders, false);
+        let depth_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("terrain scene depth"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Depth,
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            }],
+        });
+        let pipelines = Self::pipelines(device, frame_layout, &layout, &depth_layout, format, shaders, canopy.drawn);
         let view = ChunkSet::new(device, terrain);
         let shadow = std::array::from_fn(|_| ChunkSet::new(device, terrain));
         texture_bytes += canopy.texture_bytes;
-        TerrainPass { pipeline, shadow_pipeline, layout, bind_group, lods, view, shadow, texture_bytes, canopy }
+        TerrainPass {
+            device: device.clone(),
+            pipelines,
+            layout,
+            bind_group,
+            depth_layout,
+            depth_group: None,
+            params,
+            params_data,
+            grid_origin: hm.origin,
+            lods,
+            view,
+            shadow,
+            texture_bytes,
+            canopy,
+        }
     }
 
     /// Bytes of the terrain's textures.
@@ -250,80 +298,107 @@ impl TerrainPass {
         frame_layout: &wgpu::BindGroupLayout,
         format: wgpu::TextureFormat,
         shaders: &ShaderSet,
-    ) -> [wgpu::RenderPipeline; 2] {
-        let pipeline = Self::pipeline(device, frame_layout, &self.layout, Some(format), shaders, self.canopy.drawn);
-        let shadow = Self::pipeline(device, frame_layout, &self.layout, None, shaders, false);
-        [std::mem::replace(&mut self.pipeline, pipeline), std::mem::replace(&mut self.shadow_pipeline, shadow)]
+    ) -> TerrainPipelines {
+        let new = Self::pipelines(device, frame_layout, &self.layout, &self.depth_layout, format, shaders, self.canopy.drawn);
+        std::mem::replace(&mut self.pipelines, new)
     }
 
     /// Puts back pipelines [`TerrainPass::rebuild_pipelines`] replaced.
-    pub fn restore_pipelines(&mut self, [pipeline, shadow]: [wgpu::RenderPipeline; 2]) {
-        self.pipeline = pipeline;
-        self.shadow_pipeline = shadow;
+    pub fn restore_pipelines(&mut self, old: TerrainPipelines) {
+        self.pipelines = old;
     }
 
-    fn pipeline(
+    /// The depth pipelines of the camera's view and of the sun's, and the shading pipeline,
+    /// for colour targets of `format`.
+    #[allow(clippy::too_many_arguments)]
+    fn pipelines(
         device: &wgpu::Device,
         frame_layout: &wgpu::BindGroupLayout,
         terrain_layout: &wgpu::BindGroupLayout,
-        format: Option<wgpu::TextureFormat>,
+        depth_layout: &wgpu::BindGroupLayout,
+        format: wgpu::TextureFormat,
         shaders: &ShaderSet,
         canopy: bool,
-    ) -> wgpu::RenderPipeline {
-        // Without a colour format: the depth-only pipeline of the shadow map (depth 0 nearest
-        // the sun), instead of the reversed-Z view.
+    ) -> TerrainPipelines {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("terrain"),
             source: wgpu::ShaderSource::Wgsl(shaders.source("terrain").into()),
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("terrain"),
+            label: Some("terrain depth"),
             bind_group_layouts: &[Some(frame_layout), Some(terrain_layout)],
             immediate_size: 0,
         });
         let template = [wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x3, offset: 0, shader_location: 0 }];
-        let color_targets = [format.map(wgpu::ColorTargetState::from)];
-        let constants = [("CANOPY", if canopy { 1.0 } else { 0.0 })];
         let instance = wgpu::vertex_attr_array![1 => Float32x2, 2 => Uint32x2, 3 => Float32];
-        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("terrain"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[
-                    Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &template }),
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<ChunkInstance>() as u64,
-                        step_mode: wgpu::VertexStepMode::Instance,
-                        attributes: &instance,
-                    }),
-                ],
-            },
-            // The colour pass culls back faces: the far sides of hills, hidden behind their near
-            // sides, and skirts seen from inside their chunk (every template triangle faces
-            // outwards, `ChunkLayout::template`). The shadow pass keeps both.
-            primitive: wgpu::PrimitiveState { cull_mode: format.is_some().then_some(wgpu::Face::Back), ..Default::default() },
+        let buffers = [
+            Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &template }),
+            Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<ChunkInstance>() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &instance,
+            }),
+        ];
+        // The camera's depth culls back faces: the far sides of hills, hidden behind their near
+        // sides, and skirts seen from inside their chunk (every template triangle faces
+        // outwards, `ChunkLayout::template`); reversed Z. The sun's keeps both; depth 0 nearest
+        // the sun.
+        let depth = |label, cull_mode, format, depth_compare| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_depth"), compilation_options: Default::default(), buffers: &buffers },
+                primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(depth_compare),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState::default(),
+                // No fragment shader: llvmpipe only rasterises and tests depth.
+                fragment: None,
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let view = depth("terrain depth", Some(wgpu::Face::Back), DEPTH_FORMAT, wgpu::CompareFunction::Greater);
+        let sun = depth("terrain shadow", None, super::shadow::SHADOW_FORMAT, wgpu::CompareFunction::Less);
+        let shade_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("terrain shade"),
+            bind_group_layouts: &[Some(frame_layout), Some(terrain_layout), Some(depth_layout)],
+            immediate_size: 0,
+        });
+        let constants = [("CANOPY", if canopy { 1.0 } else { 0.0 })];
+        let color_targets = [Some(wgpu::ColorTargetState::from(format))];
+        let shade = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("terrain shade"),
+            layout: Some(&shade_layout),
+            vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_shade"), compilation_options: Default::default(), buffers: &[] },
+            primitive: wgpu::PrimitiveState::default(),
+            // The triangle lies on the far plane (0): it passes wherever the depth holds ground,
+            // and writes nothing (the depth is bound for reading too).
             depth_stencil: Some(wgpu::DepthStencilState {
-                format: if format.is_some() { DEPTH_FORMAT } else { super::shadow::SHADOW_FORMAT },
-                depth_write_enabled: Some(true),
-                depth_compare: Some(if format.is_some() { wgpu::CompareFunction::Greater } else { wgpu::CompareFunction::Less }),
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(false),
+                depth_compare: Some(wgpu::CompareFunction::Less),
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
             multisample: wgpu::MultisampleState::default(),
             // The canopy layer is compiled in only where a forest is on the map: llvmpipe runs
             // both sides of a branch, so a uniform switch would cost every scene.
-            fragment: format.is_some().then(|| wgpu::FragmentState {
+            fragment: Some(wgpu::FragmentState {
                 module: &module,
-                entry_point: Some("fs_main"),
+                entry_point: Some("fs_shade"),
                 compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
                 targets: &color_targets,
             }),
             multiview_mask: None,
             cache: None,
-        })
+        });
+        TerrainPipelines { depth: view, shadow: sun, shade }
     }
 
     /// Chooses this frame's chunks and their levels, and uploads their instances; the canopy
@@ -338,6 +413,9 @@ impl TerrainPass {
         forest_fade: (f64, f64),
     ) -> TerrainStats {
         self.canopy.write_frame(queue, input.sun.direction().z, forest_fade.0, forest_fade.1);
+        // f64 subtraction first: the camera may be far from the origin.
+        self.params_data.camera_on_grid = (input.camera.position.truncate() - self.grid_origin).as_vec2().to_array();
+        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&self.params_data));
         let aspect = f64::from(size.0) / f64::from(size.1);
         let frustum = Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, settings.draw_distance_m));
         self.view.upload(queue, terrain, input, &frustum, settings, &self.lods)
@@ -349,25 +427,57 @@ impl TerrainPass {
         self.shadow[cascade].upload(queue, terrain, input, &Frustum::from_view_proj(sun_view_proj), settings, &self.lods);
     }
 
-    /// Records the pass: loads `color` (the sky, drawn after, covers what it leaves), clears
-    /// `depth`, draws the prepared chunks.
+    /// Records the two passes: the prepared chunks into `depth` (cleared), then the light
+    /// of every pixel it holds ground in, over `color` (loaded: the sky, drawn after, covers
+    /// what they leave). Returns the work of each.
     pub fn record(
-        &self,
+        &mut self,
         encoder: &mut wgpu::CommandEncoder,
         targets: &super::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
-        probe: Option<crate::budget::PassProbe<'_>>,
-    ) -> crate::budget::PassWork {
-        // Reversed Z: depth clears to 0, infinitely far.
-        let mut pass = super::begin_scene_pass(encoder, "terrain", targets, wgpu::LoadOp::Clear(0.0), probe);
-        self.draw_chunks(&mut pass, &self.view, &self.pipeline, frame_bind_group);
-        pass.finish()
+        probes: [Option<crate::budget::PassProbe<'_>>; 2],
+    ) -> [crate::budget::PassWork; 2] {
+        let [depth_probe, shade_probe] = probes;
+        let desc = wgpu::RenderPassDescriptor {
+            label: Some("terrain"),
+            color_attachments: &[],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: targets.depth,
+                // Reversed Z: depth clears to 0, infinitely far.
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Store }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        };
+        let mut pass = crate::budget::ProbedPass::begin(encoder, desc, depth_probe);
+        targets.restrict(&mut pass);
+        self.draw_chunks(&mut pass, &self.view, &self.pipelines.depth, frame_bind_group);
+        let depth_work = pass.finish();
+
+        if self.depth_group.as_ref().is_none_or(|(view, _)| view != targets.depth) {
+            let group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("terrain scene depth"),
+                layout: &self.depth_layout,
+                entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(targets.depth) }],
+            });
+            self.depth_group = Some((targets.depth.clone(), group));
+        }
+        let Some((_, depth_group)) = &self.depth_group else { unreachable!("made above") };
+        let mut pass = super::begin_scene_pass(encoder, "terrain_shade", targets, None, shade_probe);
+        pass.set_pipeline(&self.pipelines.shade);
+        pass.set_bind_group(0, frame_bind_group, &[]);
+        pass.set_bind_group(1, &self.bind_group, &[]);
+        pass.set_bind_group(2, depth_group, &[]);
+        pass.draw(0..3, 0..1);
+        [depth_work, pass.finish()]
     }
 
     /// Draws cascade `cascade`'s chunks into its shadow pass (`frame_bind_group` holds the
     /// sun's view).
     pub fn draw_shadow(&self, pass: &mut crate::budget::ProbedPass<'_>, cascade: usize, frame_bind_group: &wgpu::BindGroup) {
-        self.draw_chunks(pass, &self.shadow[cascade], &self.shadow_pipeline, frame_bind_group);
+        self.draw_chunks(pass, &self.shadow[cascade], &self.pipelines.shadow, frame_bind_group);
     }
 
     /// The prepared chunks of `set`, one instanced draw per level of detail.

@@ -336,7 +336,7 @@ impl ForestPass {
             Some((_, total)) => *total += u64::from(n),
             None => by_mode.push((mode.name(), u64::from(n))),
         };
-        let mut pass = crate::render::begin_scene_pass(encoder, "forest", targets, wgpu::LoadOp::Load, probe);
+        let mut pass = crate::render::begin_scene_pass(encoder, "forest", targets, Some(wgpu::LoadOp::Load), probe);
         pass.set_bind_group(0, frame_bind_group, &[]);
         for s in &self.species {
             // Every tree pipeline reads the light field: a species without one is not drawn.
