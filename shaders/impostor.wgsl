@@ -108,6 +108,19 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
 // through the card meets the view where the fragment shader reads it. Trilinear filtering
 // mixes levels floor(lod) and the next, so the card spans both levels' extents.
 fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, eye: ViewWeights, sun: ViewWeights, v: u32, lod: f32) -> ProxyOut {
+    let c = card_corner(k, inst, sphere, v, lod);
+    var out = proxy_vertex_seeing(inst, sphere, c.rel, eye, sun);
+    out.card_uv = c.uv;
+    return out;
+}
+
+// A corner of a silhouette card: camera-relative, and its point in the view's image.
+struct CardCorner {
+    rel: vec3<f32>,
+    uv: vec2<f32>,
+};
+
+fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) -> CardCorner {
     let f = lf_views[v];
     let levels = countTrailingZeros(species.counts.w) + 1u;
     let fine = min(u32(lod), levels - 1u);
@@ -119,8 +132,9 @@ fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, eye: View
     var corners = array<vec2<f32>, 6>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
     let c = mix(lo, hi, corners[k % 6u]);
     let local = c.x * f.right.xyz + c.y * f.up.xyz;
-    var out = proxy_vertex_seeing(inst, sphere, sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw), eye, sun);
-    out.card_uv = vec2<f32>(c.x * 0.5 + 0.5, 0.5 - c.y * 0.5);
+    var out: CardCorner;
+    out.rel = sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw);
+    out.uv = vec2<f32>(c.x * 0.5 + 0.5, 0.5 - c.y * 0.5);
     return out;
 }
 
@@ -252,17 +266,6 @@ fn reconstruct_billboard(w: ViewWeights) -> Hit {
     h.colour = s.colour;
     h.occlusion = s.colour.a * s.data.y;
     return h;
-}
-
-// Whether the billboard covers the pixel: its coverage alone, one fetch instead of two.
-fn billboard_covers(w: ViewWeights) -> bool {
-    let plane = billboard_plane(w);
-    if (plane.y < 0.0) {
-        return false;
-    }
-    let view = u32(plane.x);
-    let uv = view_uv(view, g_eye + plane.y * g_ray);
-    return textureSampleLevel(lf_colour, lf_sampler, uv, i32(view), g_lod).a >= g_alpha_cut;
 }
 
 // Iterative reconstruction (Todt et al.; Fang et al. sec. 3.1, eq. 2-5): project the estimate into the
@@ -458,12 +461,18 @@ struct ImpostorOut {
 // (lod.y metres per metre of radius), whichever is nearer; the band is the last fifth (the
 // renderer's `FarSwitch`).
 fn crossfade_discards(in: ProxyOut) -> bool {
+    return crossfade_discards_at(in.position.xy, length(in.centre), in.radius);
+}
+
+// The same for pixel `pixel` of a tree `distance` metres from the eye, of bounding radius
+// `radius` metres.
+fn crossfade_discards_at(pixel: vec2<f32>, distance: f32, radius: f32) -> bool {
     if (ROLE == 0u) {
         return false;
     }
-    let switch_m = min(species.lod.x, species.lod.y * in.radius);
-    let fade = clamp((length(in.centre) / switch_m - 0.8) / 0.2, 0.0, 1.0);
-    let noise = dither(in.position.xy);
+    let switch_m = min(species.lod.x, species.lod.y * radius);
+    let fade = clamp((distance / switch_m - 0.8) / 0.2, 0.0, 1.0);
+    let noise = dither(pixel);
     if (ROLE == 1u) {
         return noise < fade;
     }
@@ -598,13 +607,42 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
 // `Equal` and no discard: llvmpipe then tests depth before the shader and skips every 4 × 4
 // stamp of the card that a nearer tree or the ground hides, so the lighting runs about once
 // per pixel shown instead of once per card pixel that was nearest when it was drawn.
+// The depth pass carries only what coverage needs: llvmpipe sets up and interpolates every
+// output of the vertex shader for each of a card's triangles and stamps.
+struct CardDepthOut {
+    // Invariant, and found as `silhouette_card_vertex` finds it: the colour pass must
+    // rasterise the card to the same depths, bit for bit.
+    @builtin(position) @invariant position: vec4<f32>,
+    @location(0) card_uv: vec2<f32>,
+    @location(1) @interpolate(flat) view: u32,
+    // x: the tree's mip level, y: its distance from the eye, z: its bounding radius (metres).
+    @location(2) @interpolate(flat) tree: vec3<f32>,
+};
+
+@vertex
+fn vs_card_depth(@builtin(vertex_index) k: u32, inst: InstanceIn) -> CardDepthOut {
+    let sphere = instance_sphere(inst);
+    let eye = eye_view_weights(inst, sphere);
+    let lod = mip_level(sphere.xyz, sphere.w);
+    let view = eye.views[nearest_view(eye)];
+    let c = card_corner(k, inst, sphere, view, lod);
+    var out: CardDepthOut;
+    out.position = frame.view_proj * vec4<f32>(c.rel, 1.0);
+    out.card_uv = c.uv;
+    out.view = view;
+    out.tree = vec3<f32>(lod, length(sphere.xyz), sphere.w);
+    return out;
+}
+
+// Where the view nearest the eye covers the card (the card lies in its plane, so the card's
+// own image point is where the billboard reads it), at the whole level `begin_card_ray` picks.
 @fragment
-fn fs_card_depth(in: ProxyOut) {
-    if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
+fn fs_card_depth(in: CardDepthOut) {
+    if (crossfade_discards_at(in.position.xy, in.tree.y, in.tree.z) || faded_out(in.position.xy, in.tree.y)) {
         discard;
     }
-    begin_card_ray(in);
-    if (!billboard_covers(ViewWeights(in.eye_views, in.eye_weights))) {
+    let level = whole_level(in.tree.x, in.card_uv);
+    if (textureSampleLevel(lf_colour, lf_sampler, in.card_uv, i32(in.view), level).a < alpha_cut(in.tree.x)) {
         discard;
     }
 }

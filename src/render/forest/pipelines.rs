@@ -104,7 +104,7 @@ impl ForestPass {
             (true, false) => ("vs_scene", "fs_scene"),
             (true, true) => ("vs_scene", "fs_shadow_mesh"),
             (false, false) => match (card, variant) {
-                (true, Variant::CardDepth) => ("vs_card", "fs_card_depth"),
+                (true, Variant::CardDepth) => ("vs_card_depth", "fs_card_depth"),
                 (true, _) => ("vs_card", "fs_card"),
                 (false, _) => ("vs_main", "fs_main"),
             },
