@@ -38,10 +38,6 @@ struct ProxyOut {
     @location(7) @interpolate(flat) eye_weights: vec3<f32>,
     @location(8) @interpolate(flat) sun_views: vec3<u32>,
     @location(9) @interpolate(flat) sun_weights: vec3<f32>,
-    // A silhouette card's point in its view's image (0..1; other proxies leave it 0): the
-    // card lies in the view's plane, where the image coordinates are affine, so interpolation
-    // gives them exactly.
-    @location(10) card_uv: vec2<f32>,
 };
 
 // Corner `k` (0..36) of the cube [-1, 1]^3, triangles counter-clockwise seen from outside.
@@ -103,23 +99,18 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw));
 }
 
-// Corner k of 6 of the card that holds the silhouette of view `v` at mip level `lod`, in that
-// view's plane through the sphere's centre: the plane the billboard mode samples, so every ray
-// through the card meets the view where the fragment shader reads it. Trilinear filtering
-// mixes levels floor(lod) and the next, so the card spans both levels' extents.
-fn silhouette_card_vertex(k: u32, inst: InstanceIn, sphere: vec4<f32>, eye: ViewWeights, sun: ViewWeights, v: u32, lod: f32) -> ProxyOut {
-    let c = card_corner(k, inst, sphere, v, lod);
-    var out = proxy_vertex_seeing(inst, sphere, c.rel, eye, sun);
-    out.card_uv = c.uv;
-    return out;
-}
-
-// A corner of a silhouette card: camera-relative, and its point in the view's image.
+// A corner of a silhouette card: camera-relative, and its point in the view's image (0..1):
+// the card lies in the view's plane, where the image coordinates are affine, so interpolation
+// gives them exactly.
 struct CardCorner {
     rel: vec3<f32>,
     uv: vec2<f32>,
 };
 
+// Corner k of 6 of the card that holds the silhouette of view `v` at mip level `lod`, in that
+// view's plane through the sphere's centre: the plane the billboard mode samples, so every ray
+// through the card meets the view where the fragment shader reads it. The card spans the
+// extents of level floor(lod) and the next: a card reads one of the two (`whole_level`).
 fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) -> CardCorner {
     let f = lf_views[v];
     let levels = countTrailingZeros(species.counts.w) + 1u;
@@ -138,22 +129,28 @@ fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) ->
     return out;
 }
 
-// A distant billboard: the silhouette card of the view nearest the eye.
-@vertex
-fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
-    let sphere = instance_sphere(inst);
-    let eye = eye_view_weights(inst, sphere);
-    return silhouette_card_vertex(k, inst, sphere, eye, sun_view_weights(inst.yaw), eye.views[nearest_view(eye)], mip_level(sphere.xyz, sphere.w));
-}
+// A billboard's shadow caster: the silhouette card of the view nearest the sun, drawn
+// orthographically along the sun, with as few vertex outputs as `CardDepthOut`.
+struct ShadowCardOut {
+    @builtin(position) position: vec4<f32>,
+    @location(0) card_uv: vec2<f32>,
+    @location(1) @interpolate(flat) view: u32,
+    @location(2) @interpolate(flat) lod: f32,
+};
 
-// A billboard's shadow caster: the silhouette card of the view nearest the sun (the view
-// `fs_shadow_card` reads), drawn orthographically along the sun.
 @vertex
-fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
+fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ShadowCardOut {
     let sphere = instance_sphere(inst);
     let sun = sun_view_weights(inst.yaw);
-    // fs_shadow_card reads only the sun's views: the eye's are not looked up.
-    return silhouette_card_vertex(k, inst, sphere, sun, sun, sun.views[nearest_view(sun)], mip_level(sphere.xyz, sphere.w));
+    let lod = mip_level(sphere.xyz, sphere.w);
+    let view = sun.views[nearest_view(sun)];
+    let c = card_corner(k, inst, sphere, view, lod);
+    var out: ShadowCardOut;
+    out.position = frame.view_proj * vec4<f32>(c.rel, 1.0);
+    out.card_uv = c.uv;
+    out.view = view;
+    out.lod = lod;
+    return out;
 }
 
 // One baked view seen at a local point.
@@ -529,20 +526,13 @@ fn begin_ray(in: ProxyOut) {
     g_alpha_cut = alpha_cut(in.lod);
 }
 
-// The same for a distant billboard's card, reading one whole mip level: the level below the
-// tree's or the one above, by a dither fixed to the card's texels, in proportion to how near
-// each is (so that the two blend on average, a tree crosses from one to the next smoothly as
-// it recedes, and the pattern stays on the tree as it moves across the screen). Trilinear
-// filtering would read both, and llvmpipe skips the second only where every pixel of a stamp
-// reads a whole level: so each of the card's fetches (its coverage in the depth pass, its
-// colour, depth and the sun's path) costs about half as much.
-fn begin_card_ray(in: ProxyOut) {
-    begin_ray(in);
-    g_lod = whole_level(in.lod, in.card_uv);
-}
-
-// The whole mip level a billboard reads at image point `uv` of its view, for a tree at
-// level `lod` (see `begin_card_ray`).
+// The whole mip level a billboard reads at image point `uv` of its view, for a tree at level
+// `lod`: the level below the tree's or the one above, by a dither fixed to the card's texels,
+// in proportion to how near each is (so that the two blend on average, a tree crosses from
+// one to the next smoothly as it recedes, and the pattern stays on the tree as it moves across
+// the screen). Trilinear filtering would read both, and llvmpipe skips the second only where
+// every pixel of a stamp reads a whole level: so each of the card's fetches (its coverage in
+// the depth pass, its colour, depth and the sun's path) costs about half as much.
 fn whole_level(lod: f32, uv: vec2<f32>) -> f32 {
     let texels = f32(species.counts.w) * exp2(-floor(lod));
     return floor(lod + grid_noise(floor(uv * texels)));
@@ -569,16 +559,23 @@ fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     } else {
         path = light_path(local, sun_views, g_lod) * species.sphere.w;
     }
-    let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
-    // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
-    let entry = rel + frame.sun_dir.xyz * (path * in.radius / species.sphere.w + 0.05 * in.radius);
-    let height = in.radius / species.sphere.w;
-    let lit = stand_lighting(in.tree.x - rel.z, in.tree.y, height, entry, -normalize(rel));
-    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, in.tree.z, lit.y, in.tree.y, lit.x);
     var out: Shaded;
-    out.colour = vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
+    out.colour = light_point(albedo, occlusion, rel, path, in.radius, in.tree);
     out.clip = frame.view_proj * vec4<f32>(rel, 1.0);
     return out;
+}
+
+// The lit, hazed colour of a tree point at camera-relative `rel` with its albedo, occlusion δ
+// and the sun's path through the crown (tree heights), of a tree of bounding radius `radius`
+// metres (`tree`: as `ProxyOut::tree`).
+fn light_point(albedo: vec3<f32>, occlusion: f32, rel: vec3<f32>, path: f32, radius: f32, tree: vec3<f32>) -> vec4<f32> {
+    let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
+    // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
+    let entry = rel + frame.sun_dir.xyz * (path * radius / species.sphere.w + 0.05 * radius);
+    let height = radius / species.sphere.w;
+    let lit = stand_lighting(tree.x - rel.z, tree.y, height, entry, -normalize(rel));
+    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, tree.z, lit.y, tree.y, lit.x);
+    return vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
 }
 
 @fragment
@@ -647,24 +644,63 @@ fn fs_card_depth(in: CardDepthOut) {
     }
 }
 
-// The colour pass after `fs_card_depth`: only pixels it kept pass the equal test.
+// The colour pass after `fs_card_depth`, whose vertex outputs are as few for the same reason.
+struct CardOut {
+    // As `CardDepthOut::position`.
+    @builtin(position) @invariant position: vec4<f32>,
+    // The card's point, camera-relative: the point of the billboard's plane the ray meets.
+    @location(0) rel_pos: vec3<f32>,
+    @location(1) card_uv: vec2<f32>,
+    // The view nearest the eye (the card's) and the one nearest the sun.
+    @location(2) @interpolate(flat) views: vec2<u32>,
+    // The bounding sphere: camera-relative centre, radius (metres).
+    @location(3) @interpolate(flat) sphere: vec4<f32>,
+    @location(4) @interpolate(flat) yaw: vec2<f32>,
+    @location(5) @interpolate(flat) lod: f32,
+    // As `ProxyOut::tree`.
+    @location(6) @interpolate(flat) tree: vec3<f32>,
+};
+
+@vertex
+fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> CardOut {
+    let sphere = instance_sphere(inst);
+    let eye = eye_view_weights(inst, sphere);
+    let sun = sun_view_weights(inst.yaw);
+    let lod = mip_level(sphere.xyz, sphere.w);
+    let view = eye.views[nearest_view(eye)];
+    let c = card_corner(k, inst, sphere, view, lod);
+    var out: CardOut;
+    out.position = frame.view_proj * vec4<f32>(c.rel, 1.0);
+    out.rel_pos = c.rel;
+    out.card_uv = c.uv;
+    out.views = vec2<u32>(view, sun.views[nearest_view(sun)]);
+    out.sphere = sphere;
+    out.yaw = inst.yaw;
+    out.lod = lod;
+    out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
+    return out;
+}
+
+// Only pixels the depth pass kept pass the equal test: no discard. The billboard's colour and
+// occlusion where the card's view holds them, lit as `shade` lights a billboard.
 @fragment
-fn fs_card(in: ProxyOut) -> @location(0) vec4<f32> {
-    begin_card_ray(in);
-    let h = reconstruct_billboard(ViewWeights(in.eye_views, in.eye_weights));
-    return shade(in, h, true).colour;
+fn fs_card(in: CardOut) -> @location(0) vec4<f32> {
+    let lod = whole_level(in.lod, in.card_uv);
+    let colour = textureSampleLevel(lf_colour, lf_sampler, in.card_uv, i32(in.views.x), lod);
+    let occlusion = textureSampleLevel(lf_data, lf_sampler, in.card_uv, i32(in.views.x), lod).y;
+    let albedo = colour.rgb / max(colour.a, 1e-4);
+    let local = unrotate_yaw(in.rel_pos - in.sphere.xyz, in.yaw) / in.sphere.w;
+    let path = view_light_path(local, in.views.y, lod).x * species.sphere.w;
+    return light_point(albedo, clamp(occlusion, 0.0, 1.0), in.rel_pos, path, in.sphere.w, in.tree);
 }
 
 // A billboard's shadow: where the view nearest the sun covers its silhouette card, which lies
 // in that view's plane. Billboards have no depth, so the card's own stands, and with no
 // frag_depth written the depth test runs before the shader.
 @fragment
-fn fs_shadow_card(in: ProxyOut) {
-    let w = ViewWeights(in.sun_views, in.sun_weights);
-    let local = unrotate_yaw(in.rel_pos - in.centre, in.yaw) / in.radius;
-    let view = w.views[nearest_view(w)];
-    // The nearest whole level: one level read, not two (see `begin_card_ray`).
-    let coverage = textureSampleLevel(lf_colour, lf_sampler, view_uv(view, local), i32(view), round(in.lod)).a;
+fn fs_shadow_card(in: ShadowCardOut) {
+    // The nearest whole level: one level read, not two (see `whole_level`).
+    let coverage = textureSampleLevel(lf_colour, lf_sampler, in.card_uv, i32(in.view), round(in.lod)).a;
     if (coverage < alpha_cut(in.lod)) {
         discard;
     }
