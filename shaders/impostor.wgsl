@@ -120,8 +120,8 @@ fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) ->
     let lo = min(a.xz, b.xz);
     // Both empty: a card of no area (lo > hi would span the square reversed).
     let hi = max(max(a.yw, b.yw), lo);
-    var corners = array<vec2<f32>, 6>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
-    let c = mix(lo, hi, corners[k % 6u]);
+    var corners = array<vec2<f32>, 4>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
+    let c = mix(lo, hi, corners[k % 4u]);
     let local = c.x * f.right.xyz + c.y * f.up.xyz;
     var out: CardCorner;
     out.rel = sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw);

@@ -139,7 +139,16 @@ impl SpeciesGpu {
     /// Draws `list`'s instances with the bound pipeline: as the mesh (`mesh`), or as the 36
     /// vertices of each impostor's proxy cube.
     fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, mesh: bool, vertices: u32) {
-        if mesh {
+        self.draw_list_with(pass, list, mesh, vertices, None);
+    }
+
+    /// `draw_list`, drawing cards (`vertices` 6) as their 4 corners through `card_indices`.
+    fn draw_list_with(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, mesh: bool, vertices: u32, card_indices: Option<&wgpu::Buffer>) {
+        if let (Some(indices), 6) = (card_indices, vertices) {
+            pass.set_vertex_buffer(0, list.buffer.slice(..));
+            pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint16);
+            pass.draw_indexed(0..6, 0, 0..list.count);
+        } else if mesh {
             pass.set_bind_group(1, &self.model.bind_group, &[]);
             pass.set_vertex_buffer(0, self.model.vertices.slice(..));
             pass.set_vertex_buffer(1, list.buffer.slice(..));
@@ -165,6 +174,8 @@ pub struct ForestPass {
     /// Depth-only pipelines into the sun's shadow map, by mode.
     shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
     species: Vec<SpeciesGpu>,
+    /// A card's two triangles over its four corners (`card_corner` in shaders/impostor.wgsl).
+    card_indices: wgpu::Buffer,
     mode: TreeMode,
     far_mode: TreeMode,
     /// The shaders pipelines are built from (on demand, when a mode is first drawn).
@@ -204,6 +215,11 @@ impl ForestPass {
             depth_pipelines: HashMap::new(),
             shadow_pipelines: HashMap::new(),
             species: Vec::new(),
+            card_indices: wgpu::util::DeviceExt::create_buffer_init(device, &wgpu::util::BufferInitDescriptor {
+                label: Some("card indices"),
+                contents: bytemuck::cast_slice(&[0u16, 1, 2, 0, 2, 3]),
+                usage: wgpu::BufferUsages::INDEX,
+            }),
             mode: scene.render.trees,
             far_mode: scene.render.impostor.far_mode,
             shaders,
@@ -360,10 +376,10 @@ impl ForestPass {
                     let card = pipelines::card_proxy(key.0, key.1, false);
                     if card {
                         pass.set_pipeline(&self.depth_pipelines[&key]);
-                        s.draw_list(&mut pass, list, false, 6);
+                        s.draw_list_with(&mut pass, list, false, 6, Some(&self.card_indices));
                     }
                     pass.set_pipeline(&self.pipelines[&key]);
-                    s.draw_list(&mut pass, list, false, if card { 6 } else { 36 });
+                    s.draw_list_with(&mut pass, list, false, if card { 6 } else { 36 }, Some(&self.card_indices));
                     count(key.0, list.count);
                 }
             }
@@ -432,7 +448,7 @@ impl ForestPass {
             pass.set_bind_group(2, &textures.bind_group, &[]);
             pass.set_bind_group(3, &s.uniform_group, &[]);
             let vertices = if pipelines::card_proxy(mode, Role::All, true) { 6 } else { 36 };
-            s.draw_list(pass, &s.casters[cascade], mode == TreeMode::Geometry, vertices);
+            s.draw_list_with(pass, &s.casters[cascade], mode == TreeMode::Geometry, vertices, Some(&self.card_indices));
         }
     }
 }
