@@ -93,10 +93,33 @@ fn proxy_vertex_seeing(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>, eye:
     return out;
 }
 
+// The proxy of a near impostor, vertex k of 36. Seen from at least PROXY_CARD_DISTANCE radii
+// away, a square facing the eye through the sphere's centre that holds its silhouette (half
+// side r·d/√(d² − r²), 1.15 r at most), on vertices 0..6, the rest degenerate: it covers the
+// sphere's outline and 25–45 % fewer pixels than the cube's far faces, and every pixel of the
+// hybrid runs whole (it writes its depth, so no early test spares it). Nearer, where the eye
+// may be inside, the cube's far faces.
+const PROXY_CARD_DISTANCE: f32 = 2.0;
 @vertex
 fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let sphere = instance_sphere(inst);
-    return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw));
+    let d = length(sphere.xyz);
+    if (d < PROXY_CARD_DISTANCE * sphere.w) {
+        return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw));
+    }
+    let forward = sphere.xyz / d;
+    var right = cross(forward, vec3<f32>(0.0, 0.0, 1.0));
+    if (dot(right, right) < 1e-6) {
+        right = cross(forward, vec3<f32>(1.0, 0.0, 0.0));
+    }
+    right = normalize(right);
+    let up = cross(right, forward);
+    let half_side = sphere.w * d / sqrt(d * d - sphere.w * sphere.w);
+    // Clockwise as the eye sees it: the pipeline keeps the faces turned away, as the cube's
+    // far faces are.
+    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(1.0, -1.0), vec2(-1.0, -1.0), vec2(-1.0, 1.0), vec2(1.0, 1.0));
+    let c = corners[min(k, 5u)] * select(0.0, half_side, k < 6u);
+    return proxy_vertex(inst, sphere, sphere.xyz + c.x * right + c.y * up);
 }
 
 // A corner of a silhouette card: camera-relative, and its point in the view's image (0..1):
