@@ -42,6 +42,23 @@ struct Frame {
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
+
+// A triangle over the whole picture on the far plane (reversed Z: depth 0), for the passes
+// that shade every pixel left to them (the sky, the terrain's light); ndc is the pixel's
+// clip-space position.
+struct FullScreenOut {
+    @builtin(position) position: vec4<f32>,
+    @location(0) ndc: vec2<f32>,
+};
+
+fn full_screen_vertex(index: u32) -> FullScreenOut {
+    // Vertices (-1,-1), (3,-1), (-1,3) cover the picture.
+    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
+    var out: FullScreenOut;
+    out.ndc = uv * 2.0 - 1.0;
+    out.position = vec4<f32>(out.ndc, 0.0, 1.0);
+    return out;
+}
 @group(0) @binding(2) var shadow_map: texture_depth_2d_array;
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 

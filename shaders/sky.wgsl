@@ -1,26 +1,15 @@
 // Sky: a full-screen triangle behind everything, with the sun's disc and glow.
 
-struct SkyOut {
-    @builtin(position) position: vec4<f32>,
-    @location(0) ndc: vec2<f32>,
-};
-
 @vertex
-fn vs_main(@builtin(vertex_index) index: u32) -> SkyOut {
-    // Vertices (-1,-1), (3,-1), (-1,3) cover the screen.
-    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
-    let ndc = uv * 2.0 - 1.0;
-    var out: SkyOut;
-    out.position = vec4<f32>(ndc, 0.0, 1.0);
-    out.ndc = ndc;
-    return out;
+fn vs_main(@builtin(vertex_index) index: u32) -> FullScreenOut {
+    return full_screen_vertex(index);
 }
 
 // cos of the sun's angular radius (0.27 degrees, drawn a little larger to stay visible).
 const SUN_DISC_COS: f32 = 0.99996;
 
 @fragment
-fn fs_main(in: SkyOut) -> @location(0) vec4<f32> {
+fn fs_main(in: FullScreenOut) -> @location(0) vec4<f32> {
     // Any depth in (0, 1] lies on the view ray (reversed Z: 1 is the near plane).
     let p = frame.inv_view_proj * vec4<f32>(in.ndc, 1.0, 1.0);
     let dir = normalize(p.xyz / p.w);

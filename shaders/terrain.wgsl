@@ -84,22 +84,11 @@ fn vs_depth(v: TerrainIn) -> @builtin(position) vec4<f32> {
 // The scene's depth, which the depth pass wrote (read-only in the shading pass).
 @group(2) @binding(0) var scene_depth: texture_depth_2d;
 
-struct ShadeOut {
-    @builtin(position) position: vec4<f32>,
-    @location(0) ndc: vec2<f32>,
-};
-
-// A full-screen triangle on the far plane (reversed Z: depth 0), whose depth test (Less)
-// passes wherever the depth pass drew ground: the sky's pixels are skipped before shading.
+// The full-screen triangle, whose depth test (Less) passes wherever the depth pass drew
+// ground: the sky's pixels are skipped before shading.
 @vertex
-fn vs_shade(@builtin(vertex_index) index: u32) -> ShadeOut {
-    // Vertices (-1,-1), (3,-1), (-1,3) cover the screen.
-    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
-    let ndc = uv * 2.0 - 1.0;
-    var out: ShadeOut;
-    out.position = vec4<f32>(ndc, 0.0, 1.0);
-    out.ndc = ndc;
-    return out;
+fn vs_shade(@builtin(vertex_index) index: u32) -> FullScreenOut {
+    return full_screen_vertex(index);
 }
 
 // A point of the ground the camera sees.
@@ -203,7 +192,7 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>)
 }
 
 @fragment
-fn fs_shade(pixel: ShadeOut) -> @location(0) vec4<f32> {
+fn fs_shade(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let in = ground_at(pixel.ndc, textureLoad(scene_depth, vec2<i32>(pixel.position.xy), 0));
     let n = normalize(textureSample(normals, normal_sampler, in.uv).xyz);
     let altitude = (in.height - terrain.height_min) * terrain.height_inv_range;

@@ -14,6 +14,7 @@ mod shadow_cache;
 mod shadow_job;
 mod sky;
 mod terrain;
+mod terrain_pipelines;
 mod uniforms;
 
 pub use shaders::{all as shader_sources, source as shader_source, views_include, ShaderSet};

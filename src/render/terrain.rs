@@ -2,7 +2,8 @@
 //! of the frame drawn instanced, each at its level.
 
 use super::canopy::CanopyLayer;
-use super::{shaders::ShaderSet, uniforms, FrameInput, DEPTH_FORMAT};
+use super::terrain_pipelines::TerrainPipelines;
+use super::{shaders::ShaderSet, uniforms, FrameInput};
 use crate::scenario::RenderDesc;
 use crate::terrain::{Frustum, Terrain};
 use bytemuck::{Pod, Zeroable};
@@ -24,7 +25,7 @@ struct TerrainUniforms {
 /// Per-instance data of one chunk; matches `TerrainIn` locations 1–3.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
-struct ChunkInstance {
+pub(super) struct ChunkInstance {
     rel_origin: [f32; 2],
     cell_origin: [u32; 2],
     skirt_depth: f32,
@@ -62,16 +63,6 @@ pub struct TerrainPass {
     texture_bytes: u64,
     /// The far forest drawn on the ground beyond the impostors.
     canopy: CanopyLayer,
-}
-
-/// The terrain's pipelines.
-pub struct TerrainPipelines {
-    /// Depth only, into the camera's view.
-    depth: wgpu::RenderPipeline,
-    /// Depth only, into the sun's shadow map.
-    shadow: wgpu::RenderPipeline,
-    /// The full-screen pass that lights the ground the depth holds.
-    shade: wgpu::RenderPipeline,
 }
 
 /// A set of chunks to draw: their instances and each level's range of them.
@@ -263,7 +254,7 @@ impl TerrainPass {
                 count: None,
             }],
         });
-        let pipelines = Self::pipelines(device, frame_layout, &layout, &depth_layout, format, shaders, canopy.drawn);
+        let pipelines = TerrainPipelines::new(device, frame_layout, &layout, &depth_layout, format, shaders, canopy.drawn);
         let view = ChunkSet::new(device, terrain);
         let shadow = std::array::from_fn(|_| ChunkSet::new(device, terrain));
         texture_bytes += canopy.texture_bytes;
@@ -299,106 +290,13 @@ impl TerrainPass {
         format: wgpu::TextureFormat,
         shaders: &ShaderSet,
     ) -> TerrainPipelines {
-        let new = Self::pipelines(device, frame_layout, &self.layout, &self.depth_layout, format, shaders, self.canopy.drawn);
+        let new = TerrainPipelines::new(device, frame_layout, &self.layout, &self.depth_layout, format, shaders, self.canopy.drawn);
         std::mem::replace(&mut self.pipelines, new)
     }
 
     /// Puts back pipelines [`TerrainPass::rebuild_pipelines`] replaced.
     pub fn restore_pipelines(&mut self, old: TerrainPipelines) {
         self.pipelines = old;
-    }
-
-    /// The depth pipelines of the camera's view and of the sun's, and the shading pipeline,
-    /// for colour targets of `format`.
-    #[allow(clippy::too_many_arguments)]
-    fn pipelines(
-        device: &wgpu::Device,
-        frame_layout: &wgpu::BindGroupLayout,
-        terrain_layout: &wgpu::BindGroupLayout,
-        depth_layout: &wgpu::BindGroupLayout,
-        format: wgpu::TextureFormat,
-        shaders: &ShaderSet,
-        canopy: bool,
-    ) -> TerrainPipelines {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("terrain"),
-            source: wgpu::ShaderSource::Wgsl(shaders.source("terrain").into()),
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("terrain depth"),
-            bind_group_layouts: &[Some(frame_layout), Some(terrain_layout)],
-            immediate_size: 0,
-        });
-        let template = [wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x3, offset: 0, shader_location: 0 }];
-        let instance = wgpu::vertex_attr_array![1 => Float32x2, 2 => Uint32x2, 3 => Float32];
-        let buffers = [
-            Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &template }),
-            Some(wgpu::VertexBufferLayout {
-                array_stride: std::mem::size_of::<ChunkInstance>() as u64,
-                step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &instance,
-            }),
-        ];
-        // The camera's depth culls back faces: the far sides of hills, hidden behind their near
-        // sides, and skirts seen from inside their chunk (every template triangle faces
-        // outwards, `ChunkLayout::template`); reversed Z. The sun's keeps both; depth 0 nearest
-        // the sun.
-        let depth = |label, cull_mode, format, depth_compare| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_depth"), compilation_options: Default::default(), buffers: &buffers },
-                primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(depth_compare),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState::default(),
-                // No fragment shader: llvmpipe only rasterises and tests depth.
-                fragment: None,
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let view = depth("terrain depth", Some(wgpu::Face::Back), DEPTH_FORMAT, wgpu::CompareFunction::Greater);
-        let sun = depth("terrain shadow", None, super::shadow::SHADOW_FORMAT, wgpu::CompareFunction::Less);
-        let shade_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("terrain shade"),
-            bind_group_layouts: &[Some(frame_layout), Some(terrain_layout), Some(depth_layout)],
-            immediate_size: 0,
-        });
-        let constants = [("CANOPY", if canopy { 1.0 } else { 0.0 })];
-        let color_targets = [Some(wgpu::ColorTargetState::from(format))];
-        let shade = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("terrain shade"),
-            layout: Some(&shade_layout),
-            vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_shade"), compilation_options: Default::default(), buffers: &[] },
-            primitive: wgpu::PrimitiveState::default(),
-            // The triangle lies on the far plane (0): it passes wherever the depth holds ground,
-            // and writes nothing (the depth is bound for reading too).
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState::default(),
-            // The canopy layer is compiled in only where a forest is on the map: llvmpipe runs
-            // both sides of a branch, so a uniform switch would cost every scene.
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_shade"),
-                compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
-                targets: &color_targets,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        TerrainPipelines { depth: view, shadow: sun, shade }
     }
 
     /// Chooses this frame's chunks and their levels, and uploads their instances; the canopy
