@@ -122,19 +122,24 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     return proxy_vertex(inst, sphere, sphere.xyz + c.x * right + c.y * up);
 }
 
-// A corner of a silhouette card: camera-relative, and its point in the view's image (0..1):
-// the card lies in the view's plane, where the image coordinates are affine, so interpolation
-// gives them exactly.
+// A corner of a silhouette card: in clip space, camera-relative, and its point in the view's
+// image (0..1; the card lies in the view's plane, where the image coordinates are affine, so
+// interpolation gives them exactly); and the tree's mip level.
 struct CardCorner {
+    clip: vec4<f32>,
     rel: vec3<f32>,
     uv: vec2<f32>,
+    lod: f32,
 };
 
-// Corner k of 6 of the card that holds the silhouette of view `v` at mip level `lod`, in that
-// view's plane through the sphere's centre: the plane the billboard mode samples, so every ray
-// through the card meets the view where the fragment shader reads it. The card spans the
-// extents of level floor(lod) and the next: a card reads one of the two (`whole_level`).
-fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) -> CardCorner {
+// Corner k of 4 of the card that holds the silhouette of view `v` of the instance with bounding
+// sphere `sphere`, in that view's plane through the sphere's centre: the plane the billboard
+// mode samples, so every ray through the card meets the view where the fragment shader reads
+// it. The card spans the extents of the tree's mip level and the next: a card reads one of the
+// two (`whole_level`). Every card pipeline places its corners here, so that a card's depth pass
+// and colour pass (both `@invariant`) rasterise it to the same depths, bit for bit.
+fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32) -> CardCorner {
+    let lod = mip_level(sphere.xyz, sphere.w);
     let f = lf_views[v];
     let levels = countTrailingZeros(species.counts.w) + 1u;
     let fine = min(u32(lod), levels - 1u);
@@ -148,8 +153,17 @@ fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32, lod: f32) ->
     let local = c.x * f.right.xyz + c.y * f.up.xyz;
     var out: CardCorner;
     out.rel = sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw);
+    out.clip = frame.view_proj * vec4<f32>(out.rel, 1.0);
     out.uv = vec2<f32>(c.x * 0.5 + 0.5, 0.5 - c.y * 0.5);
+    out.lod = lod;
     return out;
+}
+
+// The baked view nearest the direction from the instance to the eye: the one its billboard
+// shows.
+fn eye_card_view(inst: InstanceIn, sphere: vec4<f32>) -> u32 {
+    let eye = eye_view_weights(inst, sphere);
+    return eye.views[nearest_view(eye)];
 }
 
 // A billboard's shadow caster: the silhouette card of the view nearest the sun, drawn
@@ -165,14 +179,13 @@ struct ShadowCardOut {
 fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ShadowCardOut {
     let sphere = instance_sphere(inst);
     let sun = sun_view_weights(inst.yaw);
-    let lod = mip_level(sphere.xyz, sphere.w);
     let view = sun.views[nearest_view(sun)];
-    let c = card_corner(k, inst, sphere, view, lod);
+    let c = card_corner(k, inst, sphere, view);
     var out: ShadowCardOut;
-    out.position = frame.view_proj * vec4<f32>(c.rel, 1.0);
+    out.position = c.clip;
     out.card_uv = c.uv;
     out.view = view;
-    out.lod = lod;
+    out.lod = c.lod;
     return out;
 }
 
@@ -630,8 +643,8 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
 // The depth pass carries only what coverage needs: llvmpipe sets up and interpolates every
 // output of the vertex shader for each of a card's triangles and stamps.
 struct CardDepthOut {
-    // Invariant, and found as `silhouette_card_vertex` finds it: the colour pass must
-    // rasterise the card to the same depths, bit for bit.
+    // Invariant, and placed by `card_corner` as the colour pass's: both must rasterise the
+    // card to the same depths, bit for bit.
     @builtin(position) @invariant position: vec4<f32>,
     @location(0) card_uv: vec2<f32>,
     @location(1) @interpolate(flat) view: u32,
@@ -642,20 +655,18 @@ struct CardDepthOut {
 @vertex
 fn vs_card_depth(@builtin(vertex_index) k: u32, inst: InstanceIn) -> CardDepthOut {
     let sphere = instance_sphere(inst);
-    let eye = eye_view_weights(inst, sphere);
-    let lod = mip_level(sphere.xyz, sphere.w);
-    let view = eye.views[nearest_view(eye)];
-    let c = card_corner(k, inst, sphere, view, lod);
+    let view = eye_card_view(inst, sphere);
+    let c = card_corner(k, inst, sphere, view);
     var out: CardDepthOut;
-    out.position = frame.view_proj * vec4<f32>(c.rel, 1.0);
+    out.position = c.clip;
     out.card_uv = c.uv;
     out.view = view;
-    out.tree = vec3<f32>(lod, length(sphere.xyz), sphere.w);
+    out.tree = vec3<f32>(c.lod, length(sphere.xyz), sphere.w);
     return out;
 }
 
 // Where the view nearest the eye covers the card (the card lies in its plane, so the card's
-// own image point is where the billboard reads it), at the whole level `begin_card_ray` picks.
+// own image point is where the billboard reads it), at the whole level `whole_level` picks.
 @fragment
 fn fs_card_depth(in: CardDepthOut) {
     if (crossfade_discards_at(in.position.xy, in.tree.y, in.tree.z) || faded_out(in.position.xy, in.tree.y)) {
@@ -687,19 +698,17 @@ struct CardOut {
 @vertex
 fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> CardOut {
     let sphere = instance_sphere(inst);
-    let eye = eye_view_weights(inst, sphere);
     let sun = sun_view_weights(inst.yaw);
-    let lod = mip_level(sphere.xyz, sphere.w);
-    let view = eye.views[nearest_view(eye)];
-    let c = card_corner(k, inst, sphere, view, lod);
+    let view = eye_card_view(inst, sphere);
+    let c = card_corner(k, inst, sphere, view);
     var out: CardOut;
-    out.position = frame.view_proj * vec4<f32>(c.rel, 1.0);
+    out.position = c.clip;
     out.rel_pos = c.rel;
     out.card_uv = c.uv;
     out.views = vec2<u32>(view, sun.views[nearest_view(sun)]);
     out.sphere = sphere;
     out.yaw = inst.yaw;
-    out.lod = lod;
+    out.lod = c.lod;
     out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
     return out;
 }

@@ -135,28 +135,37 @@ struct SpeciesGpu {
     casters: [InstanceList; crate::render::shadow::CASCADES],
 }
 
-impl SpeciesGpu {
-    /// Draws `list`'s instances with the bound pipeline: as the mesh (`mesh`), or as the 36
-    /// vertices of each impostor's proxy cube.
-    fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, mesh: bool, vertices: u32) {
-        self.draw_list_with(pass, list, mesh, vertices, None);
-    }
+/// What each tree of a list is drawn as.
+#[derive(Clone, Copy)]
+enum Proxy<'a> {
+    /// The species' mesh.
+    Mesh,
+    /// The 36 vertices of the impostor's proxy (`vs_main` in shaders/impostor.wgsl).
+    Cube,
+    /// A silhouette card's 4 corners, through the card's 6 indices.
+    Card(&'a wgpu::Buffer),
+}
 
-    /// `draw_list`, drawing cards (`vertices` 6) as their 4 corners through `card_indices`.
-    fn draw_list_with(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, mesh: bool, vertices: u32, card_indices: Option<&wgpu::Buffer>) {
-        if let (Some(indices), 6) = (card_indices, vertices) {
-            pass.set_vertex_buffer(0, list.buffer.slice(..));
-            pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint16);
-            pass.draw_indexed(0..6, 0, 0..list.count);
-        } else if mesh {
-            pass.set_bind_group(1, &self.model.bind_group, &[]);
-            pass.set_vertex_buffer(0, self.model.vertices.slice(..));
-            pass.set_vertex_buffer(1, list.buffer.slice(..));
-            pass.set_index_buffer(self.model.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..self.model.index_count, 0, 0..list.count);
-        } else {
-            pass.set_vertex_buffer(0, list.buffer.slice(..));
-            pass.draw(0..vertices, 0..list.count);
+impl SpeciesGpu {
+    /// Draws `list`'s instances with the bound pipeline, each as `proxy`.
+    fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, proxy: Proxy<'_>) {
+        match proxy {
+            Proxy::Mesh => {
+                pass.set_bind_group(1, &self.model.bind_group, &[]);
+                pass.set_vertex_buffer(0, self.model.vertices.slice(..));
+                pass.set_vertex_buffer(1, list.buffer.slice(..));
+                pass.set_index_buffer(self.model.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..self.model.index_count, 0, 0..list.count);
+            }
+            Proxy::Cube => {
+                pass.set_vertex_buffer(0, list.buffer.slice(..));
+                pass.draw(0..36, 0..list.count);
+            }
+            Proxy::Card(indices) => {
+                pass.set_vertex_buffer(0, list.buffer.slice(..));
+                pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint16);
+                pass.draw_indexed(0..6, 0, 0..list.count);
+            }
         }
     }
 }
@@ -364,7 +373,7 @@ impl ForestPass {
             if self.mode == TreeMode::Geometry {
                 if s.near.count > 0 {
                     pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
-                    s.draw_list(&mut pass, &s.near, true, 0);
+                    s.draw_list(&mut pass, &s.near, Proxy::Mesh);
                     count(TreeMode::Geometry, s.near.count);
                 }
                 continue;
@@ -376,10 +385,10 @@ impl ForestPass {
                     let card = pipelines::card_proxy(key.0, key.1, false);
                     if card {
                         pass.set_pipeline(&self.depth_pipelines[&key]);
-                        s.draw_list_with(&mut pass, list, false, 6, Some(&self.card_indices));
+                        s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
                     }
                     pass.set_pipeline(&self.pipelines[&key]);
-                    s.draw_list_with(&mut pass, list, false, if card { 6 } else { 36 }, Some(&self.card_indices));
+                    s.draw_list(&mut pass, list, if card { Proxy::Card(&self.card_indices) } else { Proxy::Cube });
                     count(key.0, list.count);
                 }
             }
@@ -447,8 +456,14 @@ impl ForestPass {
             // holds, and the bench compares work, not where the trees fall.
             pass.set_bind_group(2, &textures.bind_group, &[]);
             pass.set_bind_group(3, &s.uniform_group, &[]);
-            let vertices = if pipelines::card_proxy(mode, Role::All, true) { 6 } else { 36 };
-            s.draw_list_with(pass, &s.casters[cascade], mode == TreeMode::Geometry, vertices, Some(&self.card_indices));
+            let proxy = if mode == TreeMode::Geometry {
+                Proxy::Mesh
+            } else if pipelines::card_proxy(mode, Role::All, true) {
+                Proxy::Card(&self.card_indices)
+            } else {
+                Proxy::Cube
+            };
+            s.draw_list(pass, &s.casters[cascade], proxy);
         }
     }
 }

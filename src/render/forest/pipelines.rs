@@ -167,8 +167,8 @@ pub(super) fn caster_mode(mode: TreeMode) -> TreeMode {
     if mode == TreeMode::Geometry { TreeMode::Geometry } else { TreeMode::Billboard }
 }
 
-/// Whether the pipeline draws each tree as a card (6 vertices) instead of its proxy cube
-/// (36): billboards beyond the far distance, seen from far outside their spheres, face the
+/// Whether the pipeline draws each tree as a card (4 corners, 6 indices) instead of the 36
+/// vertices of its near proxy: billboards beyond the far distance, seen from far outside their spheres, face the
 /// camera; billboards in the shadow map face the sun.
 pub(super) fn card_proxy(mode: TreeMode, role: Role, shadow: bool) -> bool {
     mode == TreeMode::Billboard && (role == Role::Far || shadow)
