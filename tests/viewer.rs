@@ -9,26 +9,32 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
-/// An X server of the test's own, on a display number no other test run uses.
+/// An X server of the test's own, on a display it picks itself (`-displayfd`): a display
+/// number chosen here could meet the lock and socket a killed server left behind, where the
+/// new server refuses to start and the old socket answers nothing.
 struct Xvfb {
     child: Child,
     display: String,
 }
 
 impl Xvfb {
-    fn start(offset: u32) -> Xvfb {
-        let n = 90 + offset + (std::process::id() % 400) * 2;
-        let child = Command::new("Xvfb")
-            .args([format!(":{n}").as_str(), "-screen", "0", "1280x800x24", "-nolisten", "tcp"])
+    fn start() -> Xvfb {
+        let mut child = Command::new("Xvfb")
+            .args(["-displayfd", "1", "-screen", "0", "1280x800x24", "-nolisten", "tcp"])
+            .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
             .expect("Xvfb runs (Debian: apt-get install xvfb; .ci/run installs it)");
-        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while !socket.exists() {
-            assert!(Instant::now() < deadline, "Xvfb did not start on :{n}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        // Xvfb writes its display number once it accepts connections.
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let _ = BufReader::new(stdout).read_line(&mut line);
+            let _ = tx.send(line);
+        });
+        let line = rx.recv_timeout(Duration::from_secs(10)).expect("Xvfb did not start within 10 s");
+        let n: u32 = line.trim().parse().unwrap_or_else(|_| panic!("Xvfb did not start (it wrote {line:?})"));
         Xvfb { child, display: format!(":{n}") }
     }
 }
@@ -107,7 +113,7 @@ fn finish(mut child: Child, log: &mut Vec<String>, lines: &Receiver<String>) -> 
 
 #[test]
 fn the_viewer_draws_60_frames_quits_and_saves_a_screenshot() {
-    let x = Xvfb::start(0);
+    let x = Xvfb::start();
     let dir = scratch("frames");
     let shot = dir.join("shot.png");
     let mut child = view(&x, &dir, &["--size", "640x360", "--frames", "60", "--no-vsync", "--no-shader-reload", "--screenshot", shot.to_str().unwrap()]);
@@ -128,7 +134,7 @@ fn the_viewer_draws_60_frames_quits_and_saves_a_screenshot() {
 
 #[test]
 fn the_viewer_reloads_scenario_and_shaders_and_keeps_running() {
-    let x = Xvfb::start(1);
+    let x = Xvfb::start();
     let dir = scratch("reload");
     let shaders = dir.join("shaders");
     std::fs::create_dir_all(&shaders).unwrap();
