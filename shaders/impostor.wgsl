@@ -8,8 +8,10 @@
 // MODE picks the algorithm: 1 billboard, 2 iterative, 3 ray casting, 4 iterative-raycasting.
 
 override MODE: u32 = 4u;
-// Which side of the distance crossfade this pipeline draws: 0 every tree, 1 the near mode
-// fading out over species.lod.xy, 2 the far mode fading in (keep in sync with `Role`).
+// Which side of the distance crossfades this pipeline draws: 0 every tree; 1 the main mode,
+// fading out into the mid mode (species.mid) or, without one, into the far mode
+// (species.lod.xy); 2 the far mode fading in; 3 the mid mode, fading in from the main mode and
+// out into the far one (keep in sync with `Role`).
 override ROLE: u32 = 0u;
 
 // Keep in sync with `TreeInstance` in src/render/forest.rs.
@@ -488,11 +490,12 @@ struct ImpostorOut {
     @builtin(frag_depth) depth: f32,
 };
 
-// Dithered crossfade between the near and the far mode: each pixel of a tree in the band is
-// drawn by exactly one of the two, the far one's share growing with distance. The tree
-// switches at the far distance (lod.x) or where its sphere shrinks below the screen size
-// (lod.y metres per metre of radius), whichever is nearer; the band is the last fifth (the
-// renderer's `FarSwitch`).
+// Dithered crossfade between two modes: each pixel of a tree in a band is drawn by exactly
+// one of the two, the farther one's share growing with distance. The tree switches to the far
+// mode at the far distance (lod.x) or where its sphere shrinks below the far screen size
+// (lod.y metres per metre of radius), whichever is nearer, and before that from the main mode
+// to the mid mode where it shrinks below the mid screen size (mid.x); each band is the last
+// fifth of its switch distance (the renderer's `FarSwitch`).
 fn crossfade_discards(in: ProxyOut) -> bool {
     return crossfade_discards_at(in.position.xy, length(in.centre), in.radius);
 }
@@ -503,13 +506,25 @@ fn crossfade_discards_at(pixel: vec2<f32>, distance: f32, radius: f32) -> bool {
     if (ROLE == 0u) {
         return false;
     }
-    let switch_m = min(species.lod.x, species.lod.y * radius);
-    let fade = clamp((distance / switch_m - 0.8) / 0.2, 0.0, 1.0);
+    // As `FarSwitch::distance_m` and `FarSwitch::mid_distance_m`: the bands never overlap.
+    let far_m = min(species.lod.x, species.lod.y * radius);
+    let mid_m = min(species.mid.x * radius, 0.8 * far_m);
+    let far_fade = band_fade(distance, far_m);
+    let mid_fade = band_fade(distance, mid_m);
     let noise = dither(pixel);
     if (ROLE == 1u) {
-        return noise < fade;
+        return noise < select(far_fade, mid_fade, species.mid.y > 0.5);
     }
-    return noise >= fade;
+    if (ROLE == 2u) {
+        return noise >= far_fade;
+    }
+    return noise >= mid_fade || noise < far_fade;
+}
+
+// How far a tree `distance` metres away is into the crossfade band of a switch at `switch_m`
+// metres (its last fifth): 0 before it, 1 past it.
+fn band_fade(distance: f32, switch_m: f32) -> f32 {
+    return clamp((distance / switch_m - 0.8) / 0.2, 0.0, 1.0);
 }
 
 // Reconstructs the tree along the ray g_eye + t·g_ray (local frame), with the views `w`

@@ -35,6 +35,10 @@ struct Species {
     // The crowns' silhouette area at height 1 seen at zenith cosine μ: x + y·μ + z·μ²
     // (`FarField::area_fit`, src/lightfield/far_field.rs).
     area: vec4<f32>,
+    // x: metres of distance per metre of bounding radius at which a tree is too small on
+    // screen for the main mode and takes the mid mode; y: 1 where the mid mode is drawn (the
+    // main mode then fades out into it), 0 where not.
+    mid: vec4<f32>,
 };
 @group(3) @binding(0) var<uniform> species: Species;
 

@@ -12,7 +12,7 @@ use sylva::lightfield::{cook, BakeSettings, LightFieldBake, ViewLayout};
 use sylva::render::FrameInput;
 use sylva::report::bench::{bench_scene, view_from, Bench, Capture, SUN, TREE_HEIGHT_M};
 use sylva::report::metrics::{compare, Metrics};
-use sylva::scenario::{Crown, ProceduralTree, RenderDesc, TreeMode, UpAxis};
+use sylva::scenario::{Crown, ImpostorParams, ProceduralTree, RenderDesc, TreeMode, UpAxis};
 use sylva::scene::{Scene, Species};
 use wgpu::util::DeviceExt;
 
@@ -50,7 +50,9 @@ struct Fixture {
 fn fixture(species: Species) -> Fixture {
     let ctx = gpu();
     let (bake, _) = cook(&ctx.device, &ctx.queue, &species.name, &species.model, BAKE, Some(&cache()));
-    Fixture { scene: bench_scene(&species, BAKE, RenderDesc::default()), bake }
+    // Each mode alone, with no mid mode between it and the far one (as the report measures).
+    let render = RenderDesc { impostor: ImpostorParams { mid_below_px: 0.0, ..ImpostorParams::default() }, ..RenderDesc::default() };
+    Fixture { scene: bench_scene(&species, BAKE, render), bake }
 }
 
 /// Renders the fixture's tree in `mode` from `input`.
@@ -265,12 +267,26 @@ fn render_with_far(f: &Fixture, far_distance_m: f64, input: &FrameInput) -> Capt
     render_with_switch(f, far_distance_m, 0.0, input)
 }
 
-/// Renders the fixture with a far distance and a screen size for the near/far switch.
+/// Renders the fixture with a far distance and a screen size for the near/far switch (no mid
+/// mode).
 fn render_with_switch(f: &Fixture, far_distance_m: f64, far_below_px: f64, input: &FrameInput) -> Capture {
+    render_with_switches(f, far_distance_m, far_below_px, 0.0, input)
+}
+
+/// Renders the fixture in the hybrid mode with the far switch and the mid mode's screen size
+/// (iterative between the two).
+fn render_with_switches(f: &Fixture, far_distance_m: f64, far_below_px: f64, mid_below_px: f64, input: &FrameInput) -> Capture {
     let ctx = gpu();
     let mut bench = Bench::new(ctx, SIZE);
     let mut renderer = bench.renderer(&f.scene, std::slice::from_ref(&f.bake));
-    let impostor = sylva::scenario::ImpostorParams { far_distance_m, far_below_px, far_mode: TreeMode::Billboard, ..Default::default() };
+    let impostor = ImpostorParams {
+        far_distance_m,
+        far_below_px,
+        far_mode: TreeMode::Billboard,
+        mid_below_px,
+        mid_mode: TreeMode::Iterative,
+        ..Default::default()
+    };
     renderer.set_settings(&ctx.device, RenderDesc { trees: TreeMode::Hybrid, impostor, ..RenderDesc::default() });
     bench.capture(&mut renderer, &f.scene, input, 1)
 }
@@ -325,6 +341,41 @@ fn trees_small_on_screen_switch_to_billboards_however_near() {
     assert!(render_with_switch(&f, far, 0.5 * spans, &input).image == hybrid.image, "larger than the threshold: the near mode");
     assert!(render_with_switch(&f, far, 1.5 * spans, &input).image == far_cards.image, "smaller than the threshold: the far mode");
     assert!(render_with_switch(&f, far, 0.0, &input).image == hybrid.image, "0 turns the size rule off");
+}
+
+#[test]
+fn trees_of_middling_size_take_the_mid_mode_with_a_crossfade() {
+    let f = fixture(bunny());
+    let input = view_from(&f.scene, DVec3::new(0.6, -0.8, 0.5));
+    let spans = sylva::report::bench::sphere_span_px(SIZE);
+    let (hybrid, iterative) = (render(&f, TreeMode::Hybrid, &input), render(&f, TreeMode::Iterative, &input));
+    assert!(hybrid.image != iterative.image, "the two modes differ on this tree");
+    // Far switch out of reach: the mid size alone decides between the main and the mid mode.
+    let far = 1.0e5;
+    assert!(render_with_switches(&f, far, 0.0, 0.5 * spans, &input).image == hybrid.image, "larger than the mid size: the main mode");
+    assert!(render_with_switches(&f, far, 0.0, 1.5 * spans, &input).image == iterative.image, "smaller: the mid mode");
+    assert!(render_with_switches(&f, far, 0.0, 0.0, &input).image == hybrid.image, "0 turns the mid mode off");
+    // Smaller than the far size too: the far mode, not the mid one.
+    assert!(render_with_switches(&f, far, 1.5 * spans, 3.0 * spans, &input).image == render_with_switch(&f, far, 1.5 * spans, &input).image);
+    // Halfway through the mid band (0.8–1.0 of the distance where the sphere spans the mid
+    // size: here at 0.9 of it) each pixel comes from one of the two modes, about half from each.
+    let band = render_with_switches(&f, far, 0.0, 0.9 * spans, &input);
+    let (mut from_main, mut from_mid, mut other) = (0, 0, 0);
+    for ((m, h), i) in band.image.pixels().zip(hybrid.image.pixels()).zip(iterative.image.pixels()) {
+        // Pixels both modes cover, differently (where one alone covers, the other's share
+        // would show as background).
+        if h[3] == 0 || i[3] == 0 || h == i {
+            continue;
+        }
+        match (m == h, m == i) {
+            (true, _) => from_main += 1,
+            (false, true) => from_mid += 1,
+            _ => other += 1,
+        }
+    }
+    let total = (from_main + from_mid + other) as f64;
+    eprintln!("mid band: {from_main} pixels from the main mode, {from_mid} from the mid mode, {other} from neither");
+    assert!(from_main as f64 > 0.3 * total && from_mid as f64 > 0.3 * total, "main {from_main}, mid {from_mid}, neither {other}");
 }
 
 fn mean_luma(c: &Capture) -> f64 {

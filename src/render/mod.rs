@@ -311,7 +311,7 @@ impl Renderer {
         self.settings.trees = mode;
         self.invalidate_shadows();
         if let Some(f) = &mut self.forest {
-            f.set_mode(device, mode, self.settings.impostor.far_mode);
+            f.set_mode(device, mode, &self.settings.impostor);
         }
     }
 

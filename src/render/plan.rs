@@ -26,6 +26,20 @@ impl fmt::Display for RenderPlan {
     }
 }
 
+/// The cheaper modes that take over smaller and more distant trees, as the plan prints them.
+fn lod_tiers(render: &crate::scenario::RenderDesc) -> String {
+    let p = &render.impostor;
+    let mut out = String::new();
+    if super::forest::wanted_mid(render.trees, p) {
+        out += &format!(", {} below {} px", p.mid_mode.name(), p.mid_below_px);
+    }
+    if super::forest::wanted_far(render.trees, p.far_mode) {
+        let by_size = if p.far_below_px > 0.0 { format!(" below {} px or", p.far_below_px) } else { String::new() };
+        out += &format!(", {}{by_size} past {} m", p.far_mode.name(), p.far_distance_m);
+    }
+    out
+}
+
 impl RenderPlan {
     /// The plan for `scene` with `lightfields` light fields.
     pub(super) fn for_scene(scene: &Scene, lightfields: usize) -> RenderPlan {
@@ -46,12 +60,13 @@ impl RenderPlan {
         } else {
             passes.push("forest");
             omitted.push(format!(
-                "forest: {} placed trees and {} scattered layers within {} m, {} species as {}, {lightfields} light fields",
+                "forest: {} placed trees and {} scattered layers within {} m, {} species as {}{}, {lightfields} light fields",
                 scene.trees.len(),
                 if streams { scene.forest.len() } else { 0 },
                 scene.render.forest_distance_m,
                 scene.species.len(),
-                scene.render.trees.name()
+                scene.render.trees.name(),
+                lod_tiers(&scene.render)
             ));
         }
         // The sky last, where nothing nearer was drawn: the depth test skips the rest.

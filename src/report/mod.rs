@@ -114,7 +114,7 @@ fn setting(mode: TreeMode, params: ImpostorParams, bake: BakeSettings, default: 
 /// `max_layers`: the adapter's texture array limit; view counts above it are not measured.
 fn settings(base: BakeSettings, quick: bool, max_layers: u32) -> Vec<(TreeMode, ImpostorParams, BakeSettings, bool)> {
     // Each mode measured alone, at whatever size the bench draws it.
-    let p = ImpostorParams { far_below_px: 0.0, ..ImpostorParams::default() };
+    let p = ImpostorParams { far_below_px: 0.0, mid_below_px: 0.0, ..ImpostorParams::default() };
     let mut out = vec![
         setting(TreeMode::Geometry, p, base, true),
         setting(TreeMode::Billboard, p, base, true),

@@ -79,7 +79,7 @@ pub fn species_rows(ctx: &GpuContext, scene: &Scene, species: &Species, bake: &L
         let mut bench = Bench::new(ctx, side);
         let mut renderer = bench.renderer(&bscene, std::slice::from_ref(bake));
         let set = |renderer: &mut crate::render::Renderer, mode: TreeMode| {
-            let impostor = ImpostorParams { far_below_px: 0.0, far_mode: mode, ..scene.render.impostor };
+            let impostor = ImpostorParams { far_below_px: 0.0, mid_below_px: 0.0, far_mode: mode, ..scene.render.impostor };
             renderer.set_settings(&ctx.device, RenderDesc { trees: mode, impostor, ..scene.render.clone() });
         };
         set(&mut renderer, TreeMode::Geometry);

@@ -263,6 +263,7 @@ pub fn slope_range<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Err
 bounded_f64!(forest_distance_m, 0.0, 100_000.0, false, "forest distance");
 bounded_f64!(far_distance_m, 1.0, 100_000.0, false, "far distance");
 bounded_f64!(far_below_px, 0.0, 4096.0, false, "far screen size");
+bounded_f64!(mid_below_px, 0.0, 4096.0, false, "mid screen size");
 bounded_f64!(tau, 0.0, 100.0, false, "tau");
 bounded_f64!(unit, 0.0, 1.0, false, "value");
 bounded_f64!(hot_spot_a2, 0.0, 50.0, false, "hot spot sharpness");

@@ -285,6 +285,20 @@ pub struct ImpostorParams {
     /// the switch off; it never applies when the main mode is Geometry. Default: Billboard.
     #[serde(default = "default_far_mode")]
     pub far_mode: TreeMode,
+    /// Trees nearer than the far switch whose bounding sphere spans fewer pixels than this are
+    /// drawn in `mid_mode` instead of the main mode, with the same dithered crossfade over the
+    /// last fifth of the distance where they reach this size (a band that ends, at the
+    /// latest, where the far mode's begins). The report's "by size on screen" table chooses
+    /// it: on the procedural oak the iterative reconstruction's error is below the hybrid's
+    /// up to 48 px (40.6 against 46.8 levels at 24 px, 39.5 against 41.2 at 48) and above it
+    /// from 96 px (41.3 against 38.2), at a third of its time. In [0, 4096]; 0 turns it off.
+    /// Default: 64.
+    #[serde(default = "default_mid_below_px", deserialize_with = "check::mid_below_px")]
+    pub mid_below_px: f64,
+    /// The mode for trees between the main and the far mode's screen sizes. Geometry, the main
+    /// mode itself, or no far switch (see `far_mode`) turns it off. Default: Iterative.
+    #[serde(default = "default_mid_mode")]
+    pub mid_mode: TreeMode,
 }
 
 fn default_far_distance_m() -> f64 {
@@ -295,6 +309,12 @@ fn default_far_below_px() -> f64 {
 }
 fn default_far_mode() -> TreeMode {
     TreeMode::Billboard
+}
+fn default_mid_below_px() -> f64 {
+    64.0
+}
+fn default_mid_mode() -> TreeMode {
+    TreeMode::Iterative
 }
 
 fn default_iterations() -> u32 {
@@ -320,6 +340,8 @@ impl Default for ImpostorParams {
             far_distance_m: default_far_distance_m(),
             far_below_px: default_far_below_px(),
             far_mode: default_far_mode(),
+            mid_below_px: default_mid_below_px(),
+            mid_mode: default_mid_mode(),
         }
     }
 }

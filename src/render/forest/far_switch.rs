@@ -1,5 +1,6 @@
-//! Where each tree leaves the near mode for the cheaper far mode: by distance, or by its size
-//! on screen, whichever comes first.
+//! Where each tree leaves the near mode for the cheaper far mode, by distance or by its size
+//! on screen, whichever comes first; and where, nearer, it leaves the main mode for the mid
+//! mode, by its size on screen.
 
 use crate::scenario::ImpostorParams;
 
@@ -16,14 +17,28 @@ pub struct FarSwitch {
     /// Metres of distance per metre of bounding radius at which a sphere spans the screen
     /// size: 2 / (far_below_px · pixel angle), or `f32::MAX` with the size rule off.
     pub metres_per_radius: f64,
+    /// The same for the mid mode's size, `mid_below_px` (`f32::MAX`: no mid mode).
+    pub mid_metres_per_radius: f64,
 }
 
 impl FarSwitch {
     /// The rule for `params` at `pixel_angle` radians per pixel (2·tan(fov_y/2) / height).
     pub fn new(params: &ImpostorParams, pixel_angle: f64) -> Self {
-        let by_size = params.far_below_px > 0.0 && pixel_angle > 0.0;
-        let metres_per_radius = if by_size { (2.0 / (params.far_below_px * pixel_angle)).min(f64::from(f32::MAX)) } else { f64::from(f32::MAX) };
-        FarSwitch { far_distance_m: params.far_distance_m, metres_per_radius }
+        let per_radius = |px: f64| if px > 0.0 && pixel_angle > 0.0 { (2.0 / (px * pixel_angle)).min(f64::from(f32::MAX)) } else { f64::from(f32::MAX) };
+        FarSwitch { far_distance_m: params.far_distance_m, metres_per_radius: per_radius(params.far_below_px), mid_metres_per_radius: per_radius(params.mid_below_px) }
+    }
+
+    /// Whether trees take the mid mode anywhere.
+    pub fn has_mid(&self) -> bool {
+        self.mid_metres_per_radius < f64::from(f32::MAX)
+    }
+
+    /// The distance at which a tree of bounding radius `radius_m` has crossed from the main
+    /// mode into the mid mode, its band starting at `FADE_FROM` times this: where it spans
+    /// `mid_below_px`, but no farther than where the far mode's band begins, so that a tree is
+    /// in one band at most. The shader (`crossfade_discards`) evaluates the same rule.
+    pub fn mid_distance_m(&self, radius_m: f64) -> f64 {
+        (self.mid_metres_per_radius * radius_m).min(FADE_FROM * self.distance_m(radius_m))
     }
 
     /// The distance (metres, from the eye to the sphere's centre) at which a tree of bounding
@@ -64,5 +79,23 @@ mod tests {
         assert_eq!(s.distance_m(1.0), 300.0);
         assert_eq!(s.distance_m(1.0e6), 300.0);
         assert_eq!(s.metres_per_radius, f64::from(f32::MAX));
+    }
+
+    #[test]
+    fn a_tree_takes_the_mid_mode_where_it_spans_the_mid_size_and_never_inside_the_far_band() {
+        let pixel_angle = 2.0 * 30f64.to_radians().tan() / 360.0;
+        let p = ImpostorParams { far_distance_m: 600.0, far_below_px: 24.0, mid_below_px: 64.0, ..Default::default() };
+        let s = FarSwitch::new(&p, pixel_angle);
+        assert!(s.has_mid());
+        // A 12 m sphere spans 64 px at 24/(64·pa) ≈ 58.46 m, before the far band (24 px at
+        // 155.9 m, band from 124.7 m).
+        let d = s.mid_distance_m(12.0);
+        assert!((2.0 * 12.0 / (d * pixel_angle) - 64.0).abs() < 1e-9, "{d}");
+        assert!(d < FADE_FROM * s.distance_m(12.0));
+        // A far distance nearer than the mid size: the mid band ends where the far band begins.
+        let s = FarSwitch::new(&ImpostorParams { far_distance_m: 50.0, ..p }, pixel_angle);
+        assert_eq!(s.mid_distance_m(12.0), FADE_FROM * 50.0);
+        // 0 turns it off.
+        assert!(!FarSwitch::new(&ImpostorParams { mid_below_px: 0.0, ..p }, pixel_angle).has_mid());
     }
 }

@@ -6,6 +6,7 @@ mod far_switch;
 mod pipelines;
 
 pub use far_switch::FarSwitch;
+pub(super) use pipelines::{wanted_far, wanted_mid};
 use far_switch::FADE_FROM;
 use super::shaders::ShaderSet;
 use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
@@ -42,6 +43,8 @@ struct SpeciesUniforms {
     lod: [f32; 4],
     /// The crowns' silhouette area at view zenith cosine μ: x + y·μ + z·μ² (`FarField::area_fit`).
     area: [f32; 4],
+    /// x: `FarSwitch::mid_metres_per_radius`; y: 1 when the mid mode is drawn this frame.
+    mid: [f32; 4],
 }
 
 /// Which side of the distance crossfade a pipeline draws: keep in sync with `ROLE` in
@@ -54,6 +57,9 @@ enum Role {
     Near = 1,
     /// Trees beyond the start of the band, fading in.
     Far = 2,
+    /// Trees between the main and the far mode's bands, fading in from the one and out into
+    /// the other.
+    Mid = 3,
 }
 
 /// Instances of one species for one pipeline.
@@ -125,12 +131,16 @@ struct SpeciesGpu {
     far_field: Option<FarField>,
     uniforms: wgpu::Buffer,
     uniform_group: wgpu::BindGroup,
-    /// All trees, or those before the far distance when the crossfade is on.
+    /// All trees, or those before the first switch when the crossfade is on.
     near: InstanceList,
-    /// Trees past the start of the crossfade band (drawn by the far mode).
+    /// Trees from the start of the mid band to the far switch (drawn by the mid mode).
+    mid: InstanceList,
+    /// Trees past the start of the far crossfade band (drawn by the far mode).
     far: InstanceList,
     /// Whether this frame crossfades to the far mode.
     crossfade: bool,
+    /// Whether this frame draws the mid mode between the two.
+    mid_drawn: bool,
     /// Per shadow cascade, the trees casting into its map as of its last drawing.
     casters: [InstanceList; crate::render::shadow::CASCADES],
 }
@@ -186,7 +196,8 @@ pub struct ForestPass {
     /// A card's two triangles over its four corners (`card_corner` in shaders/impostor.wgsl).
     card_indices: wgpu::Buffer,
     mode: TreeMode,
-    far_mode: TreeMode,
+    /// The far and mid modes and their switches' settings, as last set.
+    impostor: ImpostorParams,
     /// The shaders pipelines are built from (on demand, when a mode is first drawn).
     shaders: Arc<ShaderSet>,
 }
@@ -230,14 +241,14 @@ impl ForestPass {
                 usage: wgpu::BufferUsages::INDEX,
             }),
             mode: scene.render.trees,
-            far_mode: scene.render.impostor.far_mode,
+            impostor: scene.render.impostor,
             shaders,
         };
         pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.get(k))).collect();
         for s in scene.species.iter().skip(lightfields.len()) {
             tracing::warn!("species {} has no light field: its trees are not drawn", s.name);
         }
-        pass.set_mode(device, scene.render.trees, scene.render.impostor.far_mode);
+        pass.set_mode(device, scene.render.trees, &scene.render.impostor);
         pass
     }
 
@@ -264,8 +275,10 @@ impl ForestPass {
             uniforms,
             uniform_group,
             near: InstanceList::new(device, count),
+            mid: InstanceList::new(device, 1),
             far: InstanceList::new(device, 1),
             crossfade: false,
+            mid_drawn: false,
             casters: std::array::from_fn(|_| InstanceList::new(device, 1)),
         }
     }
@@ -304,8 +317,10 @@ impl ForestPass {
         let eye = input.camera.position;
         let sun_mu = input.sun.direction().z;
         let switch = FarSwitch::new(params, pixel_angle);
-        let lod_on = self.pipelines.contains_key(&(self.far_mode, Role::Far)) && self.far_mode != self.mode;
+        let lod_on = self.pipelines.contains_key(&(self.impostor.far_mode, Role::Far)) && self.impostor.far_mode != self.mode;
+        let mid_on = lod_on && switch.has_mid() && pipelines::wanted_mid(self.mode, &self.impostor);
         let mut near_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
+        let mut mid_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
         // With their distances: the far mode keeps early depth testing, so it draws front to back.
         let mut far_lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
         let mut drawn = 0;
@@ -321,17 +336,29 @@ impl ForestPass {
             let crossfades = lod_on && self.species[t.species].lightfield.is_some();
             let switch_m = switch.distance_m(radius);
             drawn += 1;
-            if !crossfades || distance < switch_m {
+            if !crossfades {
+                near_lists[t.species].push(instance);
+                continue;
+            }
+            // The main mode up to the first switch; the mid mode, when on, from its band to the
+            // far switch; the far mode from its band on (the bands never overlap).
+            let mid_m = if mid_on { switch.mid_distance_m(radius) } else { switch_m };
+            if distance < mid_m {
                 near_lists[t.species].push(instance);
             }
-            if crossfades && distance > FADE_FROM * switch_m {
+            if mid_on && distance > FADE_FROM * mid_m && distance < switch_m {
+                mid_lists[t.species].push(instance);
+            }
+            if distance > FADE_FROM * switch_m {
                 far_lists[t.species].push((distance, instance));
             }
         }
-        for ((s, near), far) in self.species.iter_mut().zip(&near_lists).zip(&mut far_lists) {
+        for (((s, near), mid), far) in self.species.iter_mut().zip(&near_lists).zip(&mid_lists).zip(&mut far_lists) {
             s.near.upload(device, queue, near);
+            s.mid.upload(device, queue, mid);
             s.far.upload_sorted(device, queue, far);
             s.crossfade = lod_on && s.lightfield.is_some();
+            s.mid_drawn = mid_on && s.crossfade;
             if let Some((_, bake)) = &s.lightfield {
                 let b = bake.bounds;
                 let u = SpeciesUniforms {
@@ -340,6 +367,7 @@ impl ForestPass {
                     params: [params.tolerance as f32, params.hybrid_threshold as f32, pixel_angle as f32, s.far_field.map_or(0.0, |f| f.sun_area(sun_mu)) as f32],
                     lod: [switch.far_distance_m as f32, switch.metres_per_radius as f32, forest_fade.0 as f32, forest_fade.1 as f32],
                     area: s.far_field.map_or([0.0; 4], |f| { let c = f.area_fit(); [c[0], c[1], c[2], 0.0] }),
+                    mid: [switch.mid_metres_per_radius as f32, if s.mid_drawn { 1.0 } else { 0.0 }, 0.0, 0.0],
                 };
                 queue.write_buffer(&s.uniforms, 0, bytemuck::bytes_of(&u));
             }
@@ -379,8 +407,9 @@ impl ForestPass {
                 continue;
             }
             let near_role = if s.crossfade { Role::Near } else { Role::All };
-            let far = s.crossfade.then_some((&s.far, (self.far_mode, Role::Far)));
-            for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(far) {
+            let mid = s.mid_drawn.then_some((&s.mid, (self.impostor.mid_mode, Role::Mid)));
+            let far = s.crossfade.then_some((&s.far, (self.impostor.far_mode, Role::Far)));
+            for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(mid).chain(far) {
                 if list.count > 0 {
                     let card = pipelines::card_proxy(key.0, key.1, false);
                     if card {

@@ -6,7 +6,7 @@ use super::{instance_layout, ForestPass, Role};
 use crate::lightfield::bake::vertex_layout;
 use crate::render::shaders::ShaderSet;
 use crate::render::DEPTH_FORMAT;
-use crate::scenario::TreeMode;
+use crate::scenario::{ImpostorParams, TreeMode};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -19,8 +19,14 @@ pub struct ForestPipelines {
 }
 
 /// Whether `far_mode` takes over distant trees drawn in `mode`.
-fn wanted_far(mode: TreeMode, far_mode: TreeMode) -> bool {
+pub(crate) fn wanted_far(mode: TreeMode, far_mode: TreeMode) -> bool {
     mode != TreeMode::Geometry && far_mode != mode && far_mode != TreeMode::Geometry
+}
+
+/// Whether `impostor.mid_mode` takes over, between the main and the far mode, trees drawn in
+/// `mode`.
+pub(crate) fn wanted_mid(mode: TreeMode, impostor: &ImpostorParams) -> bool {
+    wanted_far(mode, impostor.far_mode) && impostor.mid_below_px > 0.0 && impostor.mid_mode != mode && impostor.mid_mode != TreeMode::Geometry
 }
 
 impl ForestPass {
@@ -33,7 +39,8 @@ impl ForestPass {
             shadow_pipelines: std::mem::take(&mut self.shadow_pipelines),
             shaders: std::mem::replace(&mut self.shaders, shaders),
         };
-        self.set_mode(device, self.mode, self.far_mode);
+        let impostor = self.impostor;
+        self.set_mode(device, self.mode, &impostor);
         old
     }
 
@@ -45,15 +52,18 @@ impl ForestPass {
         self.shaders = old.shaders;
     }
 
-    /// Switches how trees are drawn, near and (impostor modes only) beyond the far distance,
-    /// building the pipelines needed the first time. A species without a light field is drawn
-    /// as geometry whatever the mode.
-    pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode, far_mode: TreeMode) {
+    /// Switches how trees are drawn, near, (impostor modes only) between the mid and the far
+    /// switch, and beyond the far distance (`impostor`'s modes), building the pipelines needed
+    /// the first time. A species without a light field is drawn as geometry whatever the mode.
+    pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode, impostor: &ImpostorParams) {
         self.mode = mode;
-        self.far_mode = far_mode;
+        self.impostor = *impostor;
         let mut wanted = vec![(mode, Role::All)];
-        if wanted_far(mode, far_mode) {
-            wanted.extend([(mode, Role::Near), (far_mode, Role::Far)]);
+        if wanted_far(mode, impostor.far_mode) {
+            wanted.extend([(mode, Role::Near), (impostor.far_mode, Role::Far)]);
+        }
+        if wanted_mid(mode, impostor) {
+            wanted.push((impostor.mid_mode, Role::Mid));
         }
         if mode == TreeMode::Geometry || self.species.iter().any(|s| s.lightfield.is_none()) {
             wanted.push((TreeMode::Geometry, Role::All));
