@@ -1,6 +1,6 @@
 //! Where each tree leaves the near mode for the cheaper far mode, by distance or by its size
-//! on screen, whichever comes first; and where, nearer, it leaves the main mode for the mid
-//! mode, by its size on screen.
+//! on screen, whichever comes first; where, nearer, it leaves the main mode for the mid mode,
+//! by its size on screen; and where, past the forest's fade, it is not drawn at all.
 
 use crate::scenario::ImpostorParams;
 
@@ -49,6 +49,19 @@ impl FarSwitch {
     }
 }
 
+/// Metres beyond the end of the forest's fade a tree must lie to be left out: more than the
+/// shader's f32 distance can be off by, so that it would have discarded every pixel.
+const FADE_SLACK_M: f64 = 0.01;
+
+/// Whether a tree whose bounding sphere's centre lies `distance_m` from the eye, of radius
+/// `radius_m`, lies wholly past the end of the forest's fade (`fade`: from, to, metres; to =
+/// 0: no fade), where `faded_out` (shaders/lightfield.inc.wgsl) dithers away every pixel of
+/// it: by the distance of the sphere's centre for an impostor, of each pixel for a mesh, which
+/// lies no nearer than the sphere. Such a tree is not drawn at all.
+pub fn past_fade(distance_m: f64, radius_m: f64, fade: (f64, f64)) -> bool {
+    fade.1 > 0.0 && distance_m - radius_m > fade.1 + FADE_SLACK_M
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -79,6 +92,20 @@ mod tests {
         assert_eq!(s.distance_m(1.0), 300.0);
         assert_eq!(s.distance_m(1.0e6), 300.0);
         assert_eq!(s.metres_per_radius, f64::from(f32::MAX));
+    }
+
+    #[test]
+    fn only_trees_wholly_past_the_forests_fade_are_left_out() {
+        let fade = (1200.0, 1500.0);
+        // Its sphere reaches inside the band: drawn (some pixels may survive the dither).
+        assert!(!past_fade(1505.0, 10.0, fade));
+        assert!(!past_fade(1510.0, 10.0, fade));
+        // Wholly past it, by more than the shader's rounding: left out.
+        assert!(past_fade(1510.1, 10.0, fade));
+        assert!(past_fade(4000.0, 20.0, fade));
+        // Inside the band or before it, and without a fade, never.
+        assert!(!past_fade(1300.0, 10.0, fade));
+        assert!(!past_fade(1.0e6, 10.0, (0.0, 0.0)));
     }
 
     #[test]

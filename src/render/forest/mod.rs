@@ -331,8 +331,13 @@ impl ForestPass {
             if near > draw_distance || !frustum.intersects_box(centre - r, centre + r) {
                 continue;
             }
-            let instance = TreeInstance::of(t, eye);
             let distance = centre.length();
+            // The streamed tiles reach farther than the forest's fade, and from the air most of
+            // their trees lie past it, where the shader would dither away every pixel.
+            if far_switch::past_fade(distance, radius, forest_fade) {
+                continue;
+            }
+            let instance = TreeInstance::of(t, eye);
             let crossfades = lod_on && self.species[t.species].lightfield.is_some();
             let switch_m = switch.distance_m(radius);
             drawn += 1;
