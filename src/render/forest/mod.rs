@@ -193,7 +193,7 @@ pub struct ForestPass {
     /// Depth-only pipelines into the sun's shadow map, by mode.
     shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
     species: Vec<SpeciesGpu>,
-    /// A card's two triangles over its four corners (`card_corner` in shaders/impostor.wgsl).
+    /// A card's two triangles over its four corners (`card_corner` in shaders/cards.inc.wgsl).
     card_indices: wgpu::Buffer,
     mode: TreeMode,
     /// The far and mid modes and their switches' settings, as last set.
