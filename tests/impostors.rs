@@ -291,6 +291,23 @@ fn render_with_switches(f: &Fixture, far_distance_m: f64, far_below_px: f64, mid
     bench.capture(&mut renderer, &f.scene, input, 1)
 }
 
+/// Of the pixels of `mixed` that `counted` (given the pixels of `mixed`, `a` and `b`) keeps:
+/// how many equal `a`'s, how many `b`'s (and not `a`'s), and how many neither.
+fn sources(mixed: &Capture, a: &Capture, b: &Capture, counted: impl Fn(&image::Rgba<u8>, &image::Rgba<u8>, &image::Rgba<u8>) -> bool) -> (usize, usize, usize) {
+    let (mut from_a, mut from_b, mut other) = (0, 0, 0);
+    for ((m, pa), pb) in mixed.image.pixels().zip(a.image.pixels()).zip(b.image.pixels()) {
+        if !counted(m, pa, pb) {
+            continue;
+        }
+        match (m == pa, m == pb) {
+            (true, _) => from_a += 1,
+            (false, true) => from_b += 1,
+            _ => other += 1,
+        }
+    }
+    (from_a, from_b, other)
+}
+
 #[test]
 fn distant_trees_crossfade_to_billboards_without_popping() {
     let f = fixture(bunny());
@@ -312,17 +329,7 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     // Halfway through the band (it spans 0.8–1.0 of the far distance) each pixel comes from one
     // of the two, about half from each: no tree appears or vanishes at once.
     let mid = render_with_far(&f, distance / 0.9, &input);
-    let (mut from_near, mut from_far, mut other) = (0, 0, 0);
-    for ((m, h), b) in mid.image.pixels().zip(hybrid.image.pixels()).zip(billboard.image.pixels()) {
-        if m[3] == 0 {
-            continue;
-        }
-        match (m == h, m == b) {
-            (true, _) => from_near += 1,
-            (false, true) => from_far += 1,
-            _ => other += 1,
-        }
-    }
+    let (from_near, from_far, other) = sources(&mid, &hybrid, &billboard, |m, _, _| m[3] > 0);
     let total = (from_near + from_far + other) as f64;
     assert!(from_near as f64 > 0.3 * total && from_far as f64 > 0.3 * total, "near {from_near}, far {from_far}, neither {other}");
 }
@@ -360,19 +367,9 @@ fn trees_of_middling_size_take_the_mid_mode_with_a_crossfade() {
     // Halfway through the mid band (0.8–1.0 of the distance where the sphere spans the mid
     // size: here at 0.9 of it) each pixel comes from one of the two modes, about half from each.
     let band = render_with_switches(&f, far, 0.0, 0.9 * spans, &input);
-    let (mut from_main, mut from_mid, mut other) = (0, 0, 0);
-    for ((m, h), i) in band.image.pixels().zip(hybrid.image.pixels()).zip(iterative.image.pixels()) {
-        // Pixels both modes cover, differently (where one alone covers, the other's share
-        // would show as background).
-        if h[3] == 0 || i[3] == 0 || h == i {
-            continue;
-        }
-        match (m == h, m == i) {
-            (true, _) => from_main += 1,
-            (false, true) => from_mid += 1,
-            _ => other += 1,
-        }
-    }
+    // Pixels both modes cover, differently (where one alone covers, the other's share would
+    // show as background).
+    let (from_main, from_mid, other) = sources(&band, &hybrid, &iterative, |_, h, i| h[3] > 0 && i[3] > 0 && h != i);
     let total = (from_main + from_mid + other) as f64;
     eprintln!("mid band: {from_main} pixels from the main mode, {from_mid} from the mid mode, {other} from neither");
     assert!(from_main as f64 > 0.3 * total && from_mid as f64 > 0.3 * total, "main {from_main}, mid {from_mid}, neither {other}");
