@@ -6,6 +6,7 @@
 // depth_i(p) = (1 - p.back_i) / 2; Fang et al. eq. 2-3 project a point into view i (its
 // matrix M_i) and read colour and depth there, as `sample_view` does.
 // MODE picks the algorithm: 1 billboard, 2 iterative, 3 ray casting, 4 iterative-raycasting.
+// Distant billboards on silhouette cards have pipelines of their own, in cards.inc.wgsl.
 
 override MODE: u32 = 4u;
 // Which side of the distance crossfades this pipeline draws: 0 every tree; 1 the main mode,
@@ -14,7 +15,7 @@ override MODE: u32 = 4u;
 // out into the far one (keep in sync with `Role`).
 override ROLE: u32 = 0u;
 
-// Keep in sync with `TreeInstance` in src/render/forest.rs.
+// Keep in sync with `TreeInstance` in src/render/forest/mod.rs.
 struct InstanceIn {
     @location(5) base: vec3<f32>,
     @location(6) height: f32,
