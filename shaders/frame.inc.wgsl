@@ -91,9 +91,11 @@ fn cascade_visibility(p_near: vec3<f32>, p_far: vec3<f32>) -> vec2<f32> {
     let use_near = near_share > texel_noise(p_far.xy);
     let p = select(p_far, p_near, use_near);
     let layer = i32(select(frame.shadow_layers.y, frame.shadow_layers.x, use_near));
-    let lit = filtered_shadow(p, layer, select(frame.shadow.w, frame.shadow.y, use_near));
-    // Past the far cascade's region, shadows fade out.
+    // Past the far cascade's region, shadows fade out: there the lookup counts for nothing,
+    // and one tap of it is enough (see `filtered_shadow`).
     let far_share = region_share(p_far.xy, frame.shadow_far_region);
+    let taps = select(4u, 1u, !use_near && far_share <= 0.0);
+    let lit = filtered_shadow(p, layer, select(frame.shadow.w, frame.shadow.y, use_near), taps);
     // The far map's texels (metres across, with a bias of three) hold the ground's and the
     // crowns' large shadows but not the neighbours' shade between trees: only the near
     // cascade counts as holding a point's shadows (y).
@@ -147,24 +149,34 @@ fn region_share(p: vec2<f32>, r: vec4<f32>) -> f32 {
 }
 
 // Percentage-closer filtering of map `layer` at clip-space point p of its texture (1 beyond
-// its depth range). The window a map holds starts anywhere on its texture and wraps around
-// the edges, which the sampler repeats across (src/render/shadow_job.rs): a caller samples
-// only inside the window, within the cascade's region.
-fn filtered_shadow(p: vec3<f32>, layer: i32, bias: f32) -> f32 {
+// its depth range), by `taps` (1 or 4) bilinear comparison taps. The window a map holds starts
+// anywhere on its texture and wraps around the edges, which the sampler repeats across
+// (src/render/shadow_job.rs): a caller samples only inside the window, within the cascade's
+// region.
+// The taps run in a loop because llvmpipe leaves a loop once no lane of a stamp wants another
+// turn, whereas it runs both sides of every `if`: a stamp whose pixels all ask for one tap
+// pays for one. (The first turn runs in any case.)
+fn filtered_shadow(p: vec3<f32>, layer: i32, bias: f32, taps: u32) -> f32 {
     let uv = vec2<f32>(p.x * 0.5 + 0.5, 0.5 - p.y * 0.5);
     if (p.z > 1.0) {
         return 1.0;
     }
-    // Four bilinear comparison taps a texel off the centre on the diagonals: each filters 2×2
-    // texels for about the cost of one fetch, together a 4×4 footprint (measured against the
-    // geometry render, softer than a tent and no costlier).
-    let h = frame.shadow.z;
+    // Four taps a texel off the centre on the diagonals: each filters 2×2 texels for about the
+    // cost of one fetch, together a 4×4 footprint (measured against the geometry render,
+    // softer than a tent and no costlier). One tap alone sits at the centre.
+    let h = select(0.0, frame.shadow.z, taps > 1u);
     let depth = p.z - bias;
-    var lit = textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-h, -h), layer, depth);
-    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(h, -h), layer, depth);
-    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-h, h), layer, depth);
-    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(h, h), layer, depth);
-    return lit * 0.25;
+    var lit = 0.0;
+    var k = 0u;
+    loop {
+        let offset = vec2<f32>(f32(k & 1u) * 2.0 - 1.0, f32(k >> 1u) * 2.0 - 1.0) * h;
+        lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + offset, layer, depth);
+        k += 1u;
+        if (k >= taps) {
+            break;
+        }
+    }
+    return lit / f32(taps);
 }
 
 // Display-linear tone mapping; the sRGB target encodes it. Same as lighting::tonemap.
