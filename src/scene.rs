@@ -254,3 +254,29 @@ fn build_forest(scenario: &Scenario) -> Result<Vec<ScatterLayer>, SceneError> {
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // The shadow maps reach up to the tallest tree (`casting_up_to`): a bound that a scattered
+    // tree exceeded would cut its shadow's top off, and a loose one would waste depth range.
+    #[test]
+    fn the_tallest_tree_bounds_every_scattered_tree_and_is_reached() {
+        let scenario = crate::scenario::load_file(std::path::Path::new("scenarios/demo.ron")).expect("the demo loads");
+        let scene = Scene::build(&scenario).expect("the demo builds");
+        let bound = scene.tallest_tree_m();
+        let mut tallest: f64 = 0.0;
+        for (k, layer) in scene.forest.iter().enumerate() {
+            for tile in (0..12).flat_map(|x| (0..12).map(move |y| (x, y))) {
+                for t in crate::forest::scatter::tile_trees(layer, k, &scene.terrain.heightmap, tile) {
+                    assert!(t.height <= bound, "a tree of {} m against a bound of {bound} m", t.height);
+                    tallest = tallest.max(t.height);
+                }
+            }
+        }
+        // The spruce: 22 m grown by its whole variation of 0.2.
+        assert!((bound - 22.0 * 1.2).abs() < 1e-9, "{bound}");
+        assert!(tallest > 0.99 * bound, "the tallest of the tiles scattered is {tallest} m of {bound}");
+    }
+}
