@@ -1,0 +1,72 @@
+//! The forest's overdraw, as issue 10 measures it: fragment-shader invocations of the forest
+//! pass (from pipeline statistics) per forest pixel shown, at given frames of a scenario's
+//! flythrough.
+//!
+//! A forest pixel shown is one whose depth changes when the scene's trees are left out: the
+//! frame is rendered twice, once as it is and once without its placed trees and scattered
+//! layers. Depth, not colour, because the canopy layer and the shadows also change the
+//! ground's colour where trees stand.
+//!
+//! ```text
+//! cargo run --release --example overdraw -- scenarios/demo.ron 640x360 10 29 120 600
+//! ```
+
+use std::path::Path;
+use sylva::app::headless::{HeadlessTarget, COLOR_FORMAT};
+use sylva::budget::GpuTimer;
+use sylva::gpu::GpuContext;
+use sylva::lightfield::LightFieldBake;
+use sylva::{Renderer, Scene};
+
+/// Frame `k` of `scene` rendered alone, its forest streamed in first: its depth and the forest
+/// pass's fragment-shader invocations.
+fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], k: u64, size: (u32, u32)) -> anyhow::Result<(Vec<f32>, u64)> {
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, lightfields, COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, size);
+    let input = scene.frame_input(k);
+    renderer.stream_forest_now(scene, &input);
+    let mut timer = GpuTimer::with_statistics(&ctx.device, &ctx.queue).ok_or_else(|| anyhow::anyhow!("the adapter has no pipeline statistics"))?;
+    let mut invocations = 0;
+    // The shadow maps of a frame out of sequence are drawn over its first frames: the last of
+    // three is measured.
+    for pass in 0..3 {
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        timer.begin_frame();
+        renderer.render(&ctx.queue, &mut encoder, scene, &input, &target.targets(), Some(&mut timer));
+        timer.resolve(&mut encoder);
+        target.copy_depth_to_readback(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+        let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+        if pass == 2 {
+            let counts = timer.read_statistics(&ctx.device, &ctx.queue);
+            invocations = counts.iter().filter(|(name, _)| *name == "forest").map(|(_, c)| c.fragment_invocations).sum();
+        }
+    }
+    Ok((target.read_depth(&ctx.device), invocations))
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [path, size, frames @ ..] = args.as_slice() else {
+        anyhow::bail!("usage: overdraw SCENARIO WxH FRAME...");
+    };
+    let (w, h) = size.split_once('x').ok_or_else(|| anyhow::anyhow!("size {size}: expected WxH"))?;
+    let size = (w.parse()?, h.parse()?);
+    let frames: Vec<u64> = frames.iter().map(|f| f.parse()).collect::<Result<_, _>>()?;
+    let ctx = sylva::gpu::create_headless(None)?;
+    let scenario = sylva::scenario::load_file(Path::new(path))?;
+    let scene = Scene::build(&scenario)?;
+    let cache = sylva::app::bake::default_cache_dir();
+    let lightfields: Vec<LightFieldBake> = sylva::app::bake::cook_scene(&ctx, &scene, Some(&cache))?.into_iter().map(|c| c.bake).collect();
+    let mut bare = Scene::build(&scenario)?;
+    bare.trees.clear();
+    bare.forest.clear();
+    println!("frame  forest invocations  forest pixels shown  per pixel");
+    for k in frames {
+        let (with_trees, invocations) = render(&ctx, &scene, &lightfields, k, size)?;
+        let (without, _) = render(&ctx, &bare, &lightfields, k, size)?;
+        let shown = with_trees.iter().zip(&without).filter(|(a, b)| a != b).count();
+        println!("{k:>5}  {invocations:>18}  {shown:>19}  {:>9.2}", invocations as f64 / shown.max(1) as f64);
+    }
+    Ok(())
+}
