@@ -51,7 +51,8 @@ fn main() -> anyhow::Result<()> {
         anyhow::bail!("usage: overdraw SCENARIO WxH FRAME...");
     };
     let (w, h) = size.split_once('x').ok_or_else(|| anyhow::anyhow!("size {size}: expected WxH"))?;
-    let size = (w.parse()?, h.parse()?);
+    // The bounds `sylva fly --size` holds a size to.
+    let size = sylva::scenario::check_image_size(w.parse()?, h.parse()?).map_err(anyhow::Error::msg)?;
     let frames: Vec<u64> = frames.iter().map(|f| f.parse()).collect::<Result<_, _>>()?;
     let ctx = sylva::gpu::create_headless(None)?;
     let scenario = sylva::scenario::load_file(Path::new(path))?;

@@ -1,7 +1,8 @@
 //! WGSL sources, composed from the files in `shaders/`: each pipeline's file is prefixed with
 //! the shared `frame.inc.wgsl` (and the tree pipelines' with `views.inc.wgsl` and
-//! `lightfield.inc.wgsl`; the impostors' is followed by their cards', `cards.inc.wgsl`). The files are built into the binary; the viewer can read them from
-//! a folder instead, to hot-reload them.
+//! `lightfield.inc.wgsl`; the impostors' is followed by their cards', `cards.inc.wgsl`). The
+//! files are built into the binary; the viewer can read them from a folder instead, to
+//! hot-reload them.
 
 use std::path::Path;
 
