@@ -1,6 +1,6 @@
 // Distant billboards on silhouette cards: the corners of a card in the plane of the baked view
-// nearest the eye (or, for a shadow caster, the sun), its depth pre-pass, its colour pass and
-// its shadow caster. Composed after impostor.wgsl into the impostor pipelines' source, whose
+// nearest the eye (or, for a shadow caster, the sun), its coverage pass, its deferred light
+// and its shadow caster. Composed after impostor.wgsl into the impostor pipelines' source, whose
 // instance input, view weights, crossfade and lighting it uses.
 
 // A corner of a silhouette card: in clip space, camera-relative, and its point in the view's
@@ -17,8 +17,7 @@ struct CardCorner {
 // sphere `sphere`, in that view's plane through the sphere's centre: the plane the billboard
 // mode samples, so every ray through the card meets the view where the fragment shader reads
 // it. The card spans the extents of the tree's mip level and the next: a card reads one of the
-// two (`whole_level`). Every card pipeline places its corners here, so that a card's depth pass
-// and colour pass (both `@invariant`) rasterise it to the same depths, bit for bit.
+// two (`whole_level`). Every card pipeline places its corners here.
 fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32) -> CardCorner {
     let lod = mip_level(sphere.xyz, sphere.w);
     let f = lf_views[v];
@@ -70,97 +69,104 @@ fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ShadowCard
     return out;
 }
 
-// A distant billboard on its silhouette card is drawn twice. First its depth alone: the card's
+// A distant billboard is drawn once, on its silhouette card, and lit deferred. The card's
 // own depth stands (it lies in the billboard's plane), so with no frag_depth written the depth
-// test runs before the shader and trees hidden behind nearer ones or the ground cost nothing,
-// and this shader only decides coverage (one fetch). Then its colour, with the depth test
-// `Equal` and no discard: llvmpipe then tests depth before the shader and skips every 4 × 4
-// stamp of the card that a nearer tree or the ground hides, so the lighting runs about once
-// per pixel shown instead of once per card pixel that was nearest when it was drawn.
-// The depth pass carries only what coverage needs: llvmpipe sets up and interpolates every
-// output of the vertex shader for each of a card's triangles and stamps.
+// test runs before the shader and trees hidden behind nearer ones or the ground cost nothing;
+// its shader only decides coverage (one fetch) and writes, where the tree is, which tree and
+// view it is (`CardId`) and the species' stencil mark. Then one full-screen triangle per species
+// (`fs_card_light`), its stencil test `Equal`, lights every pixel that species' cards kept:
+// llvmpipe skips each 4 × 4 stamp its stencil test fails whole, so the lighting (the sun's
+// path, the shadow lookup, haze) runs once per pixel shown. Before, a second draw of every card
+// lit it, depth test `Equal`: that set up and rasterised every card a second time, and lit a
+// stamp once for each card with a pixel shown in it.
+// The depth pass carries only what coverage and the id need: llvmpipe sets up and
+// interpolates every output of the vertex shader for each of a card's triangles and stamps.
 struct CardDepthOut {
-    // Invariant, and placed by `card_corner` as the colour pass's: both must rasterise the
-    // card to the same depths, bit for bit.
-    @builtin(position) @invariant position: vec4<f32>,
+    @builtin(position) position: vec4<f32>,
     @location(0) card_uv: vec2<f32>,
-    @location(1) @interpolate(flat) view: u32,
+    // x: the instance; y: the view nearest the eye (the card's), and the view nearest the sun
+    // << 16.
+    @location(1) @interpolate(flat) id: vec2<u32>,
     // x: the tree's mip level, y: its distance from the eye, z: its bounding radius (metres).
     @location(2) @interpolate(flat) tree: vec3<f32>,
 };
 
 @vertex
-fn vs_card_depth(@builtin(vertex_index) k: u32, inst: InstanceIn) -> CardDepthOut {
+fn vs_card_depth(@builtin(vertex_index) k: u32, @builtin(instance_index) instance: u32, inst: InstanceIn) -> CardDepthOut {
     let sphere = instance_sphere(inst);
     let view = eye_card_view(inst, sphere);
+    let sun = sun_view_weights(inst.yaw);
     let c = card_corner(k, inst, sphere, view);
     var out: CardDepthOut;
     out.position = c.clip;
     out.card_uv = c.uv;
-    out.view = view;
+    out.id = vec2<u32>(instance, view | (sun.views[nearest_view(sun)] << 16u));
     out.tree = vec3<f32>(c.lod, length(sphere.xyz), sphere.w);
     return out;
 }
 
+// What the light pass needs of a billboard's pixel, besides its depth: x the instance (of the
+// species the stencil names), y the views as `CardDepthOut::id.y`, z the card's image point
+// (pack2x16unorm), w the whole mip level read (bitcast f32).
+struct CardIdOut {
+    @location(1) id: vec4<u32>,
+};
+
 // Where the view nearest the eye covers the card (the card lies in its plane, so the card's
 // own image point is where the billboard reads it), at the whole level `whole_level` picks.
 @fragment
-fn fs_card_depth(in: CardDepthOut) {
+fn fs_card_depth(in: CardDepthOut) -> CardIdOut {
     if (crossfade_discards_at(in.position.xy, in.tree.y, in.tree.z) || faded_out(in.position.xy, in.tree.y)) {
         discard;
     }
     let level = whole_level(in.tree.x, in.card_uv);
-    if (textureSampleLevel(lf_colour, lf_sampler, in.card_uv, i32(in.view), level).a < alpha_cut(in.tree.x)) {
+    if (textureSampleLevel(lf_colour, lf_sampler, in.card_uv, i32(in.id.y & 0xffffu), level).a < alpha_cut(in.tree.x)) {
         discard;
     }
+    return CardIdOut(vec4<u32>(in.id, pack2x16unorm(in.card_uv), bitcast<u32>(level)));
 }
 
-// The colour pass after `fs_card_depth`, whose vertex outputs are as few for the same reason.
-struct CardOut {
-    // As `CardDepthOut::position`.
-    @builtin(position) @invariant position: vec4<f32>,
-    // The card's point, camera-relative: the point of the billboard's plane the ray meets.
-    @location(0) rel_pos: vec3<f32>,
-    @location(1) card_uv: vec2<f32>,
-    // The view nearest the eye (the card's) and the one nearest the sun.
-    @location(2) @interpolate(flat) views: vec2<u32>,
-    // The bounding sphere: camera-relative centre, radius (metres).
-    @location(3) @interpolate(flat) sphere: vec4<f32>,
-    @location(4) @interpolate(flat) yaw: vec2<f32>,
-    @location(5) @interpolate(flat) lod: f32,
-    // As `ProxyOut::tree`.
-    @location(6) @interpolate(flat) tree: vec3<f32>,
+// The instances as the light pass reads them; the layout of `InstanceIn` (and `TreeInstance`).
+struct StoredInstance {
+    base: vec3<f32>,
+    height: f32,
+    yaw: vec2<f32>,
+    stand: vec2<f32>,
 };
 
+// The light pass's inputs (group 1): the scene's depth, the billboards' ids and the species'
+// billboard instances they index.
+@group(1) @binding(0) var card_depth: texture_depth_2d;
+@group(1) @binding(1) var card_ids: texture_2d<u32>;
+@group(1) @binding(2) var<storage, read> card_instances: array<StoredInstance>;
+
 @vertex
-fn vs_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> CardOut {
-    let sphere = instance_sphere(inst);
-    let sun = sun_view_weights(inst.yaw);
-    let view = eye_card_view(inst, sphere);
-    let c = card_corner(k, inst, sphere, view);
-    var out: CardOut;
-    out.position = c.clip;
-    out.rel_pos = c.rel;
-    out.card_uv = c.uv;
-    out.views = vec2<u32>(view, sun.views[nearest_view(sun)]);
-    out.sphere = sphere;
-    out.yaw = inst.yaw;
-    out.lod = c.lod;
-    out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
-    return out;
+fn vs_card_light(@builtin(vertex_index) index: u32) -> FullScreenOut {
+    return full_screen_vertex(index);
 }
 
-// Only pixels the depth pass kept pass the equal test: no discard. The billboard's colour and
-// occlusion where the card's view holds them, lit as `shade` lights a billboard.
+// The billboard's colour and occlusion where the card's view holds them, lit as `shade` lights
+// a billboard, at the card's point the depth holds (the point of the billboard's plane the ray
+// meets).
 @fragment
-fn fs_card(in: CardOut) -> @location(0) vec4<f32> {
-    let lod = whole_level(in.lod, in.card_uv);
-    let colour = textureSampleLevel(lf_colour, lf_sampler, in.card_uv, i32(in.views.x), lod);
-    let occlusion = textureSampleLevel(lf_data, lf_sampler, in.card_uv, i32(in.views.x), lod).y;
+fn fs_card_light(pixel: FullScreenOut) -> @location(0) vec4<f32> {
+    let texel = vec2<i32>(pixel.position.xy);
+    let id = textureLoad(card_ids, texel, 0);
+    let p = frame.inv_view_proj * vec4<f32>(pixel.ndc, textureLoad(card_depth, texel, 0), 1.0);
+    let rel = p.xyz / p.w;
+    let stored = card_instances[id.x];
+    let inst = InstanceIn(stored.base, stored.height, stored.yaw, stored.stand);
+    let sphere = instance_sphere(inst);
+    let uv = unpack2x16unorm(id.z);
+    let lod = bitcast<f32>(id.w);
+    let view = i32(id.y & 0xffffu);
+    let colour = textureSampleLevel(lf_colour, lf_sampler, uv, view, lod);
+    let occlusion = textureSampleLevel(lf_data, lf_sampler, uv, view, lod).y;
     let albedo = colour.rgb / max(colour.a, 1e-4);
-    let local = unrotate_yaw(in.rel_pos - in.sphere.xyz, in.yaw) / in.sphere.w;
-    let path = view_light_path(local, in.views.y, lod).x * species.sphere.w;
-    return light_point(albedo, clamp(occlusion, 0.0, 1.0), in.rel_pos, path, in.sphere.w, in.tree);
+    let local = unrotate_yaw(rel - sphere.xyz, inst.yaw) / sphere.w;
+    let path = view_light_path(local, id.y >> 16u, lod).x * species.sphere.w;
+    let tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
+    return light_point(albedo, clamp(occlusion, 0.0, 1.0), rel, path, sphere.w, tree);
 }
 
 // A billboard's shadow: where the view nearest the sun covers its silhouette card, which lies

@@ -102,6 +102,10 @@ pub fn create_headless(wanted: Option<&str>) -> Result<GpuContext, GpuError> {
     open(adapters, wanted.as_deref())
 }
 
+/// What sylva needs of a device beyond core WebGPU: a 32-bit float depth with a stencil
+/// ([`crate::render::DEPTH_FORMAT`]). A host that opens its own device must ask for it.
+pub const REQUIRED_FEATURES: wgpu::Features = wgpu::Features::DEPTH32FLOAT_STENCIL8;
+
 /// Picks an adapter of `adapters` (best first, or the one `wanted` names) and opens its device.
 fn open(mut adapters: Vec<wgpu::Adapter>, wanted: Option<&str>) -> Result<GpuContext, GpuError> {
     if adapters.is_empty() {
@@ -120,9 +124,12 @@ fn open(mut adapters: Vec<wgpu::Adapter>, wanted: Option<&str>) -> Result<GpuCon
         None => adapters.swap_remove(0),
     };
     let info = adapter.get_info();
+    if !adapter.features().contains(REQUIRED_FEATURES) {
+        return Err(GpuError::Device { adapter: info.name.clone(), message: format!("it lacks {REQUIRED_FEATURES:?}, which sylva needs") });
+    }
     // Timestamps give per-pass GPU times and pipeline statistics the bench's work counters
-    // (both optional); everything else sylva needs is core WebGPU.
-    let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_STATISTICS_QUERY);
+    // (both optional).
+    let features = REQUIRED_FEATURES | (adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_STATISTICS_QUERY));
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("sylva"),
         required_features: features,

@@ -88,7 +88,7 @@ fn two_runs_of_one_build_give_identical_counters_and_never_slower() {
     assert!(no_row_slower(&cmp), "{out}");
     assert_eq!(cmp["paired_frames"], 32);
     let names: Vec<&str> = cmp["rows"].as_array().unwrap().iter().map(|r| r["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["shadow", "shadow_far", "terrain", "terrain_shade", "forest", "sky", "frame"]);
+    assert_eq!(names, ["shadow", "shadow_far", "terrain", "terrain_shade", "forest", "forest_light", "sky", "frame"]);
     // What the report holds: the testbed key, counters per pass, normalised times.
     let report = json(again);
     for key in ["adapter", "driver", "cpu", "cores", "lp_num_threads", "size", "trees_mode", "sylva_version"] {

@@ -340,7 +340,7 @@ fn pass_times_read_later_arrive_once_without_waiting_for_them() {
     let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     let times = timer.poll(&ctx.device).expect("the frames' times have arrived");
     let names: Vec<&str> = times.iter().map(|(n, _)| *n).collect();
-    assert_eq!(names, ["shadow", "shadow_far", "terrain", "terrain_shade", "forest", "sky"]);
+    assert_eq!(names, ["shadow", "shadow_far", "terrain", "terrain_shade", "forest", "forest_light", "sky"]);
     assert!(times.iter().all(|(_, ms)| *ms > 0.0), "{times:?}");
     assert!(timer.poll(&ctx.device).is_none(), "each frame's times are handed over once");
 }

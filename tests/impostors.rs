@@ -316,8 +316,10 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     let (hybrid, billboard) = (render(&f, TreeMode::Hybrid, &input), render(&f, TreeMode::Billboard, &input));
     // Before the band the near mode draws alone, after it the far mode does. Past the band the
     // far mode draws each tree on a camera-facing card instead of the cube the billboard mode
-    // uses up close: the same rays to the last bits, except a few silhouette pixels whose
-    // interpolated ray differs in its last bit and flips the coverage test. None is the near mode's.
+    // uses up close, and lights it deferred, at the point its depth holds: the same rays and
+    // lighting but for the last bits, so a few pixels differ by one level (and a silhouette
+    // pixel whose interpolated ray differs in its last bit may flip the coverage test). None
+    // is the near mode's.
     assert!(render_with_far(&f, distance * 2.0, &input).image == hybrid.image);
     let far_only = render_with_far(&f, distance * 0.5, &input);
     let covered = billboard.image.pixels().filter(|p| p[3] > 0).count();
@@ -325,6 +327,9 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
         far_only.image.pixels().zip(billboard.image.pixels()).zip(hybrid.image.pixels()).filter(|((m, b), _)| m != b).collect();
     eprintln!("past the band: {} of {covered} covered pixels differ from the billboard mode's", differing.len());
     assert!(differing.len() * 200 <= covered, "{} of {covered} pixels differ from the billboard mode's", differing.len());
+    let off_by_one = |m: &image::Rgba<u8>, b: &image::Rgba<u8>| m[3] == b[3] && (0..3).all(|c| m[c].abs_diff(b[c]) <= 1);
+    let flipped = differing.iter().filter(|((m, b), _)| !off_by_one(m, b)).count();
+    assert!(flipped * 1000 <= covered, "{flipped} of {covered} pixels differ by more than a level");
     assert!(differing.iter().all(|((m, _), h)| m != h), "a pixel past the band is the near mode's");
     // Halfway through the band (it spans 0.8–1.0 of the far distance) each pixel comes from one
     // of the two, about half from each: no tree appears or vanishes at once.

@@ -1,6 +1,6 @@
 //! Offscreen colour and depth targets with CPU read-back, for headless hosts and tests.
 
-use crate::render::{RenderTargets, DEPTH_FORMAT};
+use crate::render::{DepthTarget, RenderTargets};
 
 /// Colour format of headless frames: 8-bit sRGB, as PNG files store them.
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
@@ -9,8 +9,7 @@ pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrg
 pub struct HeadlessTarget {
     color: wgpu::Texture,
     color_view: wgpu::TextureView,
-    depth_view: wgpu::TextureView,
-    depth: wgpu::Texture,
+    depth: DepthTarget,
     readback: wgpu::Buffer,
     depth_readback: wgpu::Buffer,
     size: (u32, u32),
@@ -35,7 +34,7 @@ impl HeadlessTarget {
             })
         };
         let color = texture("frame color", COLOR_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
-        let depth = texture("frame depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC | wgpu::TextureUsages::TEXTURE_BINDING);
+        let depth = DepthTarget::new(device, size);
         let padded_row = (size.0 * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("frame readback"),
@@ -51,7 +50,6 @@ impl HeadlessTarget {
         });
         HeadlessTarget {
             color_view: color.create_view(&Default::default()),
-            depth_view: depth.create_view(&Default::default()),
             color,
             depth,
             readback,
@@ -63,7 +61,7 @@ impl HeadlessTarget {
 
     /// The targets to render into.
     pub fn targets(&self) -> RenderTargets<'_> {
-        RenderTargets { color: &self.color_view, depth: &self.depth_view, size: self.size, viewport: None }
+        RenderTargets { color: &self.color_view, depth: &self.depth, size: self.size, viewport: None }
     }
 
     /// Records the copy of the colour target into the read-back buffer.
@@ -78,7 +76,8 @@ impl HeadlessTarget {
         );
     }
 
-    /// Records a pass that clears colour to transparent black and depth to 0 (far).
+    /// Records a pass that clears colour to transparent black, depth to 0 (far) and the
+    /// stencil to 0.
     pub fn clear(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("clear"),
@@ -89,9 +88,9 @@ impl HeadlessTarget {
                 ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &self.depth_view,
+                view: self.depth.view(),
                 depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Store }),
-                stencil_ops: None,
+                stencil_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0), store: wgpu::StoreOp::Store }),
             }),
             timestamp_writes: None,
             occlusion_query_set: None,
@@ -102,7 +101,7 @@ impl HeadlessTarget {
     /// Records the copy of the depth target into its read-back buffer.
     pub fn copy_depth_to_readback(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &self.depth, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::DepthOnly },
+            wgpu::TexelCopyTextureInfo { texture: self.depth.texture(), mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::DepthOnly },
             wgpu::TexelCopyBufferInfo {
                 buffer: &self.depth_readback,
                 layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: None },

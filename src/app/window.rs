@@ -2,7 +2,7 @@
 //! and egui's input and painting on top. What is drawn is the viewer's business.
 
 use crate::gpu::{self, GpuContext, GpuError};
-use crate::render::DEPTH_FORMAT;
+use crate::render::DepthTarget;
 use std::sync::Arc;
 use winit::window::Window;
 
@@ -17,7 +17,7 @@ pub struct WindowGpu {
     pub ctx: GpuContext,
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
-    depth: wgpu::TextureView,
+    depth: DepthTarget,
     /// egui's context (cheap to clone).
     pub egui: egui::Context,
     egui_input: egui_winit::State,
@@ -29,22 +29,6 @@ pub struct WindowFrame {
     texture: wgpu::SurfaceTexture,
     /// The colour target.
     pub color: wgpu::TextureView,
-}
-
-fn depth_target(device: &wgpu::Device, size: (u32, u32)) -> wgpu::TextureView {
-    device
-        .create_texture(&wgpu::TextureDescriptor {
-            label: Some("window depth"),
-            size: wgpu::Extent3d { width: size.0, height: size.1, depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: DEPTH_FORMAT,
-            // The terrain's lighting reads it (`RenderTargets::depth`).
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
-        })
-        .create_view(&Default::default())
 }
 
 impl WindowGpu {
@@ -72,7 +56,7 @@ impl WindowGpu {
             color_space: wgpu::SurfaceColorSpace::Auto,
         };
         surface.configure(&ctx.device, &config);
-        let depth = depth_target(&ctx.device, (config.width, config.height));
+        let depth = DepthTarget::new(&ctx.device, (config.width, config.height));
         let egui = egui::Context::default();
         let mut fonts = egui::FontDefinitions::empty();
         fonts.font_data.insert("panel".into(), Arc::new(egui::FontData::from_static(PANEL_FONT)));
@@ -97,7 +81,7 @@ impl WindowGpu {
     }
 
     /// The depth target of the frame size.
-    pub fn depth(&self) -> &wgpu::TextureView {
+    pub fn depth(&self) -> &DepthTarget {
         &self.depth
     }
 
@@ -109,7 +93,7 @@ impl WindowGpu {
         self.config.width = width;
         self.config.height = height;
         self.surface.configure(&self.ctx.device, &self.config);
-        self.depth = depth_target(&self.ctx.device, (width, height));
+        self.depth = DepthTarget::new(&self.ctx.device, (width, height));
     }
 
     /// Hands a window event to egui; true if egui used it (then the 3D view should not).

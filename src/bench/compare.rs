@@ -218,7 +218,7 @@ pub struct Comparison {
 
 /// Sort key of a row name: the passes in recording order, unknown passes after, then "frame".
 pub fn row_order(name: &str) -> (usize, String) {
-    let known = ["shadow", "shadow_far", "terrain", "terrain_shade", "forest", "sky"];
+    let known = ["shadow", "shadow_far", "terrain", "terrain_shade", "forest", "forest_light", "sky"];
     let rank = match name {
         "frame" => 100,
         n => known.iter().position(|k| *k == n).unwrap_or(50),

@@ -14,15 +14,18 @@ mod shadow_cache;
 mod shadow_job;
 mod sky;
 mod terrain;
+mod targets;
 mod terrain_pipelines;
 mod uniforms;
 
 pub use shaders::{all as shader_sources, source as shader_source, views_include, ShaderSet};
 pub use plan::RenderPlan;
+pub use targets::{DepthTarget, RenderTargets, DEPTH_FORMAT};
+pub(crate) use targets::{begin_scene_pass, DepthUse};
 pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
-use crate::budget::{GpuTimer, PassProbe, PassWork, ProbedPass};
+use crate::budget::{GpuTimer, PassWork, ProbedPass};
 use crate::forest::canopy::CoverageMap;
 use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
@@ -31,9 +34,6 @@ use crate::scene::Scene;
 use crate::scenario::RenderDesc;
 use crate::sun::SunPosition;
 use std::sync::Arc;
-
-/// Depth format the renderer expects of the host's depth target (reversed Z: clear to 0).
-pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// Everything one frame depends on.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,68 +46,6 @@ pub struct FrameInput {
     pub sim_time_s: f64,
     /// The sun.
     pub sun: SunPosition,
-}
-
-/// The host's targets for one frame.
-pub struct RenderTargets<'a> {
-    /// Colour target, of the format the renderer was created for.
-    pub color: &'a wgpu::TextureView,
-    /// Depth target, [`DEPTH_FORMAT`], same size, with `TEXTURE_BINDING` among its usages
-    /// (the terrain's lighting reads the depth its first pass wrote).
-    pub depth: &'a wgpu::TextureView,
-    /// Size of both, pixels.
-    pub size: (u32, u32),
-    /// The rectangle to draw in, pixels (x, y from the top left, width, height), inside
-    /// `size`; `None`: all of it. Hosts with several views in one frame, or a panel beside
-    /// the view, draw each view in its own rectangle.
-    pub viewport: Option<[u32; 4]>,
-}
-
-impl RenderTargets<'_> {
-    /// The size of the picture drawn: the viewport's, or the targets'.
-    pub fn view_size(&self) -> (u32, u32) {
-        self.viewport.map_or(self.size, |[_, _, w, h]| (w, h))
-    }
-
-    /// Limits `pass` to the viewport, if there is one.
-    fn restrict(&self, pass: &mut wgpu::RenderPass<'_>) {
-        if let Some([x, y, w, h]) = self.viewport {
-            pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
-            pass.set_scissor_rect(x, y, w, h);
-        }
-    }
-}
-
-/// Begins a pass that draws over the frame's colour (loaded) and depth (`depth_load`; `None`:
-/// read-only, so that the pass may also sample it), in the viewport, measured by `probe`.
-fn begin_scene_pass<'e>(
-    encoder: &'e mut wgpu::CommandEncoder,
-    label: &str,
-    targets: &RenderTargets<'_>,
-    depth_load: Option<wgpu::LoadOp<f32>>,
-    probe: Option<PassProbe<'_>>,
-) -> ProbedPass<'e> {
-    let color_attachments = [Some(wgpu::RenderPassColorAttachment {
-        view: targets.color,
-        depth_slice: None,
-        resolve_target: None,
-        ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
-    })];
-    let desc = wgpu::RenderPassDescriptor {
-        label: Some(label),
-        color_attachments: &color_attachments,
-        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-            view: targets.depth,
-            depth_ops: depth_load.map(|load| wgpu::Operations { load, store: wgpu::StoreOp::Store }),
-            stencil_ops: None,
-        }),
-        timestamp_writes: None,
-        occlusion_query_set: None,
-        multiview_mask: None,
-    };
-    let mut pass = ProbedPass::begin(encoder, desc, probe);
-    targets.restrict(&mut pass);
-    pass
 }
 
 /// What a frame drew.
@@ -406,10 +344,14 @@ impl Renderer {
         passes.push(("terrain", depth));
         passes.push(("terrain_shade", shade));
         let mut trees_by_mode = Vec::new();
-        if let Some(forest) = &self.forest {
-            let probe = timer.as_deref_mut().map(|t| t.pass("forest"));
-            let (work, by_mode) = forest.record(encoder, targets, &self.frame_bind_group, probe);
+        if let Some(forest) = &mut self.forest {
+            let probes = match timer.as_deref_mut() {
+                Some(t) => t.passes(["forest", "forest_light"]).map(Some),
+                None => [None, None],
+            };
+            let ([work, light], by_mode) = forest.record(&self.device, encoder, targets, &self.frame_bind_group, probes, false);
             passes.push(("forest", work));
+            passes.push(("forest_light", light));
             trees_by_mode = by_mode;
         }
         let probe = timer.as_deref_mut().map(|t| t.pass("sky"));
@@ -418,7 +360,8 @@ impl Renderer {
     }
 
     /// Records only the trees, over the colour and depth already in `targets` (which the host
-    /// has drawn or cleared: depth uses reversed Z, so clear it to 0). For hosts that draw
+    /// has drawn or cleared: depth uses reversed Z, so clear it to 0; the stencil is cleared
+    /// here). For hosts that draw
     /// their own terrain and sky, and for measuring the trees alone. Returns the trees drawn.
     pub fn render_forest(
         &mut self,
@@ -432,9 +375,12 @@ impl Renderer {
         // The trees alone carry no shadows: nothing else is drawn to cast them.
         self.write_frame_uniforms(queue, input, targets, false);
         let drawn = self.prepare_forest(queue, scene, input, targets.view_size());
-        if let Some(forest) = &self.forest {
-            let probe = timer.map(|t| t.pass("forest"));
-            forest.record(encoder, targets, &self.frame_bind_group, probe);
+        if let Some(forest) = &mut self.forest {
+            let probes = match timer {
+                Some(t) => t.passes(["forest", "forest_light"]).map(Some),
+                None => [None, None],
+            };
+            forest.record(&self.device, encoder, targets, &self.frame_bind_group, probes, true);
         }
         drawn
     }

@@ -58,7 +58,7 @@ impl RenderPlan {
         if !scene.draws_trees() {
             omitted.push("no forest pass: the scenario draws no trees".into());
         } else {
-            passes.push("forest");
+            passes.extend(["forest", "forest_light"]);
             omitted.push(format!(
                 "forest: {} placed trees and {} scattered layers within {} m, {} species as {}{}, {lightfields} light fields",
                 scene.trees.len(),

@@ -60,7 +60,7 @@ impl SkyPass {
         frame_bind_group: &wgpu::BindGroup,
         probe: Option<crate::budget::PassProbe<'_>>,
     ) -> crate::budget::PassWork {
-        let mut pass = super::begin_scene_pass(encoder, "sky", targets, Some(wgpu::LoadOp::Load), probe);
+        let mut pass = super::begin_scene_pass(encoder, "sky", targets, super::DepthUse { depth: Some(wgpu::LoadOp::Load), stencil: None }, None, probe);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.draw(0..3, 0..1);

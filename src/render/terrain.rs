@@ -340,10 +340,10 @@ impl TerrainPass {
             label: Some("terrain"),
             color_attachments: &[],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: targets.depth,
+                view: targets.depth.view(),
                 // Reversed Z: depth clears to 0, infinitely far.
                 depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Store }),
-                stencil_ops: None,
+                stencil_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0), store: wgpu::StoreOp::Store }),
             }),
             timestamp_writes: None,
             occlusion_query_set: None,
@@ -354,16 +354,17 @@ impl TerrainPass {
         self.draw_chunks(&mut pass, &self.view, &self.pipelines.depth, frame_bind_group);
         let depth_work = pass.finish();
 
-        if self.depth_group.as_ref().is_none_or(|(view, _)| view != targets.depth) {
+        let depth_view = targets.depth.depth_only();
+        if self.depth_group.as_ref().is_none_or(|(view, _)| view != depth_view) {
             let group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("terrain scene depth"),
                 layout: &self.depth_layout,
-                entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(targets.depth) }],
+                entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(depth_view) }],
             });
-            self.depth_group = Some((targets.depth.clone(), group));
+            self.depth_group = Some((depth_view.clone(), group));
         }
         let Some((_, depth_group)) = &self.depth_group else { unreachable!("made above") };
-        let mut pass = super::begin_scene_pass(encoder, "terrain_shade", targets, None, shade_probe);
+        let mut pass = super::begin_scene_pass(encoder, "terrain_shade", targets, super::DepthUse::default(), None, shade_probe);
         pass.set_pipeline(&self.pipelines.shade);
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);

@@ -73,7 +73,8 @@ impl InstanceList {
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("tree instances"),
             size: (capacity.max(1) * std::mem::size_of::<TreeInstance>()) as u64,
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            // Storage too: the billboards' deferred light reads them by the instance it drew.
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         InstanceList { buffer, count: 0 }
@@ -180,12 +181,71 @@ impl SpeciesGpu {
     }
 }
 
+/// The target of the billboards' ids (`CARD_ID_FORMAT`), and its size.
+struct CardIds {
+    size: (u32, u32),
+    view: wgpu::TextureView,
+}
+
+impl CardIds {
+    fn new(device: &wgpu::Device, size: (u32, u32)) -> Self {
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("billboard ids"),
+            size: wgpu::Extent3d { width: size.0.max(1), height: size.1.max(1), depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: pipelines::CARD_ID_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        CardIds { size, view: texture.create_view(&Default::default()) }
+    }
+}
+
+/// The layout of the billboards' deferred light's inputs (`card_depth`, `card_ids` and
+/// `card_instances` in shaders/cards.inc.wgsl).
+fn card_light_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    let texture = |binding, sample_type| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture { sample_type, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
+        count: None,
+    };
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("billboard light"),
+        entries: &[
+            texture(0, wgpu::TextureSampleType::Depth),
+            texture(1, wgpu::TextureSampleType::Uint),
+            wgpu::BindGroupLayoutEntry {
+                binding: 2,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            },
+        ],
+    })
+}
+
+/// The stencil mark of species `k`'s billboards: 1 + k (0 is no billboard; the scenario
+/// holds at most `MAX_SPECIES`, within the stencil's 8 bits).
+fn stencil_mark(k: usize) -> u32 {
+    const _: () = assert!(crate::scenario::MAX_SPECIES < 255);
+    k as u32 + 1
+}
+
 /// Forest pipelines and per-species resources.
 pub struct ForestPass {
     frame_layout: wgpu::BindGroupLayout,
     model_layout: wgpu::BindGroupLayout,
     lightfield_layout: wgpu::BindGroupLayout,
     species_layout: wgpu::BindGroupLayout,
+    /// The billboards' deferred light's inputs (group 1 of its pipeline): the scene's depth,
+    /// the ids and the species' instances.
+    card_light_layout: wgpu::BindGroupLayout,
+    /// The ids the billboards' coverage writes, of the targets' size (made at the first
+    /// frame and when the size changes).
+    card_ids: Option<CardIds>,
     format: wgpu::TextureFormat,
     pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
     /// The depth pre-passes of the pipelines that draw cards, by the same key.
@@ -230,6 +290,8 @@ impl ForestPass {
             model_layout,
             lightfield_layout,
             species_layout,
+            card_light_layout: card_light_layout(device),
+            card_ids: None,
             format,
             pipelines: HashMap::new(),
             depth_pipelines: HashMap::new(),
@@ -380,23 +442,37 @@ impl ForestPass {
         drawn
     }
 
-    /// Records the pass over the terrain's colour and depth; returns its draws and the tree
-    /// instances each mode's pipeline drew.
+    /// Records the forest's two passes over the terrain's colour and depth: the trees, with
+    /// the billboards' coverage last, then the billboards' deferred light. `clear_stencil`:
+    /// whether the stencil still needs clearing (the terrain's depth pass clears it). Returns
+    /// each pass's draws and the tree instances each mode's pipeline drew.
     pub fn record(
-        &self,
+        &mut self,
+        device: &wgpu::Device,
         encoder: &mut wgpu::CommandEncoder,
         targets: &crate::render::RenderTargets<'_>,
         frame_bind_group: &wgpu::BindGroup,
-        probe: Option<PassProbe<'_>>,
-    ) -> (PassWork, Vec<(&'static str, u64)>) {
+        probes: [Option<PassProbe<'_>>; 2],
+        clear_stencil: bool,
+    ) -> ([PassWork; 2], Vec<(&'static str, u64)>) {
         let mut by_mode: Vec<(&'static str, u64)> = Vec::new();
         let mut count = |mode: TreeMode, n: u32| match by_mode.iter_mut().find(|(m, _)| *m == mode.name()) {
             Some((_, total)) => *total += u64::from(n),
             None => by_mode.push((mode.name(), u64::from(n))),
         };
-        let mut pass = crate::render::begin_scene_pass(encoder, "forest", targets, Some(wgpu::LoadOp::Load), probe);
+        if self.card_ids.as_ref().is_none_or(|ids| ids.size != targets.size) {
+            self.card_ids = Some(CardIds::new(device, targets.size));
+        }
+        let Some(ids) = &self.card_ids else { unreachable!("made above") };
+        let [forest_probe, light_probe] = probes;
+        let stencil = if clear_stencil { wgpu::LoadOp::Clear(0) } else { wgpu::LoadOp::Load };
+        let depth = crate::render::DepthUse { depth: Some(wgpu::LoadOp::Load), stencil: Some(stencil) };
+        let mut pass = crate::render::begin_scene_pass(encoder, "forest", targets, depth, Some(&ids.view), forest_probe);
         pass.set_bind_group(0, frame_bind_group, &[]);
-        for s in &self.species {
+        // Every tree that writes depth first, so that the billboards' marks stand only where
+        // they are nearest.
+        let mut cards = Vec::new();
+        for (k, s) in self.species.iter().enumerate() {
             // Every tree pipeline reads the light field: a species without one is not drawn.
             let Some((textures, _)) = &s.lightfield else {
                 continue;
@@ -415,19 +491,51 @@ impl ForestPass {
             let mid = s.mid_drawn.then_some((&s.mid, (self.impostor.mid_mode, Role::Mid)));
             let far = s.crossfade.then_some((&s.far, (self.impostor.far_mode, Role::Far)));
             for (list, key) in std::iter::once((&s.near, (self.mode, near_role))).chain(mid).chain(far) {
-                if list.count > 0 {
-                    let card = pipelines::card_proxy(key.0, key.1, false);
-                    if card {
-                        pass.set_pipeline(&self.depth_pipelines[&key]);
-                        s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
-                    }
+                if list.count == 0 {
+                    continue;
+                }
+                count(key.0, list.count);
+                if pipelines::card_proxy(key.0, key.1, false) {
+                    cards.push((k, list, key));
+                } else {
                     pass.set_pipeline(&self.pipelines[&key]);
-                    s.draw_list(&mut pass, list, if card { Proxy::Card(&self.card_indices) } else { Proxy::Cube });
-                    count(key.0, list.count);
+                    s.draw_list(&mut pass, list, Proxy::Cube);
                 }
             }
         }
-        (pass.finish(), by_mode)
+        for &(k, list, key) in &cards {
+            let s = &self.species[k];
+            let Some((textures, _)) = &s.lightfield else { unreachable!("only species with light fields draw cards") };
+            pass.set_bind_group(2, &textures.bind_group, &[]);
+            pass.set_bind_group(3, &s.uniform_group, &[]);
+            pass.set_stencil_reference(stencil_mark(k));
+            pass.set_pipeline(&self.depth_pipelines[&key]);
+            s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
+        }
+        let forest_work = pass.finish();
+
+        let mut pass = crate::render::begin_scene_pass(encoder, "forest_light", targets, crate::render::DepthUse::default(), None, light_probe);
+        pass.set_bind_group(0, frame_bind_group, &[]);
+        for &(k, list, key) in &cards {
+            let s = &self.species[k];
+            let Some((textures, _)) = &s.lightfield else { unreachable!("only species with light fields draw cards") };
+            let inputs = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("billboard light"),
+                layout: &self.card_light_layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(targets.depth.depth_only()) },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&ids.view) },
+                    wgpu::BindGroupEntry { binding: 2, resource: list.buffer.as_entire_binding() },
+                ],
+            });
+            pass.set_bind_group(1, &inputs, &[]);
+            pass.set_bind_group(2, &textures.bind_group, &[]);
+            pass.set_bind_group(3, &s.uniform_group, &[]);
+            pass.set_stencil_reference(stencil_mark(k));
+            pass.set_pipeline(&self.pipelines[&key]);
+            pass.draw(0..3, 0..1);
+        }
+        ([forest_work, pass.finish()], by_mode)
     }
 
     /// Uploads the trees (of `trees`) that cast into shadow cascade `cascade`'s map while it

@@ -93,10 +93,14 @@ impl ForestPass {
             label: Some(name),
             source: wgpu::ShaderSource::Wgsl(self.shaders.source(name).into()),
         });
+        let card = card_proxy(mode, role, shadow);
+        // A card's colour is its deferred light: a full-screen triangle, no instances.
+        let light = card && variant == Variant::Colour;
         // Both read the species' light field (group 2) and uniforms (group 3): the mesh for the
-        // sun's path through its crown, so that both are lit alike.
-        let model = if geometry { Some(&self.model_layout) } else { None };
-        let layouts = [Some(&self.frame_layout), model, Some(&self.lightfield_layout), Some(&self.species_layout)];
+        // sun's path through its crown, so that both are lit alike; the billboards' light its
+        // inputs (group 1).
+        let group1 = if geometry { Some(&self.model_layout) } else if light { Some(&self.card_light_layout) } else { None };
+        let layouts = [Some(&self.frame_layout), group1, Some(&self.lightfield_layout), Some(&self.species_layout)];
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &layouts, immediate_size: 0 });
         let mode_constant = [
             ("MODE", f64::from(match mode {
@@ -108,32 +112,50 @@ impl ForestPass {
             ("ROLE", f64::from(role as u32)),
         ];
         let options = wgpu::PipelineCompilationOptions { constants: if geometry { &[] } else { &mode_constant }, ..Default::default() };
-        let vertex_buffers = if geometry { vec![Some(vertex_layout()), Some(instance_layout())] } else { vec![Some(instance_layout())] };
-        let card = card_proxy(mode, role, shadow);
+        let vertex_buffers = if geometry {
+            vec![Some(vertex_layout()), Some(instance_layout())]
+        } else if light {
+            vec![]
+        } else {
+            vec![Some(instance_layout())]
+        };
         let (vs, fs) = match (geometry, shadow) {
             (true, false) => ("vs_scene", "fs_scene"),
             (true, true) => ("vs_scene", "fs_shadow_mesh"),
             (false, false) => match (card, variant) {
                 (true, Variant::CardDepth) => ("vs_card_depth", "fs_card_depth"),
-                (true, _) => ("vs_card", "fs_card"),
+                (true, _) => ("vs_card_light", "fs_card_light"),
                 (false, _) => ("vs_main", "fs_main"),
             },
             // Impostors cast as billboards (see `caster_mode`).
             (false, true) => ("vs_shadow_card", "fs_shadow_card"),
         };
-        // The depth pre-pass runs in the scene pass, so it has its colour target, unwritten.
-        let colour = wgpu::ColorTargetState {
-            write_mask: if variant == Variant::CardDepth { wgpu::ColorWrites::empty() } else { wgpu::ColorWrites::ALL },
-            ..self.format.into()
+        // The forest pass has two colour targets: the frame's, which the cards' coverage pass
+        // leaves unwritten, and the billboards' ids, which only that pass writes. Their light
+        // has the frame's alone.
+        let writes = |on: bool| if on { wgpu::ColorWrites::ALL } else { wgpu::ColorWrites::empty() };
+        let colour = wgpu::ColorTargetState { write_mask: writes(variant != Variant::CardDepth), ..self.format.into() };
+        let ids = wgpu::ColorTargetState { write_mask: writes(variant == Variant::CardDepth), ..CARD_ID_FORMAT.into() };
+        let forest_targets = [Some(colour.clone()), Some(ids)];
+        let light_targets = [Some(colour)];
+        let targets: &[Option<wgpu::ColorTargetState>] = if shadow {
+            &[]
+        } else if light {
+            &light_targets
+        } else {
+            &forest_targets
         };
-        let colour_targets = [Some(colour)];
-        let targets: &[Option<wgpu::ColorTargetState>] = if shadow { &[] } else { &colour_targets };
-        // Reversed z in the scene: nearer is greater. A card's colour pass keeps only the depth
-        // its pre-pass wrote.
+        // Reversed z in the scene: nearer is greater. A card's coverage marks its species in
+        // the stencil, where its light then runs.
         let (depth_format, depth_compare, depth_write) = match variant {
             Variant::Shadow => (crate::render::shadow::SHADOW_FORMAT, wgpu::CompareFunction::Less, true),
-            Variant::Colour if card => (DEPTH_FORMAT, wgpu::CompareFunction::Equal, false),
+            Variant::Colour if light => (DEPTH_FORMAT, wgpu::CompareFunction::Always, false),
             _ => (DEPTH_FORMAT, wgpu::CompareFunction::Greater, true),
+        };
+        let stencil = match variant {
+            Variant::CardDepth => stencil_state(wgpu::CompareFunction::Always, wgpu::StencilOperation::Replace),
+            Variant::Colour if light => stencil_state(wgpu::CompareFunction::Equal, wgpu::StencilOperation::Keep),
+            _ => wgpu::StencilState::default(),
         };
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some(mode.name()),
@@ -146,7 +168,7 @@ impl ForestPass {
                 format: depth_format,
                 depth_write_enabled: Some(depth_write),
                 depth_compare: Some(depth_compare),
-                stencil: Default::default(),
+                stencil,
                 bias: Default::default(),
             }),
             multisample: wgpu::MultisampleState::default(),
@@ -157,12 +179,25 @@ impl ForestPass {
     }
 }
 
+/// The billboards' ids, which their coverage pass writes for their deferred light
+/// (`CardIdOut` in shaders/cards.inc.wgsl).
+pub(super) const CARD_ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Uint;
+
+/// A stencil test by `compare` against the pass's reference, which on passing does `pass`
+/// (writing only when it replaces).
+fn stencil_state(compare: wgpu::CompareFunction, pass: wgpu::StencilOperation) -> wgpu::StencilState {
+    let face = wgpu::StencilFaceState { compare, fail_op: wgpu::StencilOperation::Keep, depth_fail_op: wgpu::StencilOperation::Keep, pass_op: pass };
+    let write_mask = if pass == wgpu::StencilOperation::Keep { 0 } else { 0xff };
+    wgpu::StencilState { front: face, back: face, read_mask: 0xff, write_mask }
+}
+
 /// What a pipeline draws.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Variant {
-    /// The trees' colour (for cards: after their depth pre-pass, where it left the nearest).
+    /// The trees' colour (for cards: their deferred light, where their coverage pass left
+    /// the nearest of their species).
     Colour,
-    /// A card's depth pre-pass: coverage only, no colour written.
+    /// A card's coverage: its depth, its id and its species' stencil mark, no colour.
     CardDepth,
     /// Depth only, from the sun into a shadow map.
     Shadow,
