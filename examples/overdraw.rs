@@ -1,6 +1,8 @@
 //! The forest's overdraw, as issue 10 measures it: fragment-shader invocations of the forest
 //! pass (from pipeline statistics) per forest pixel shown, at given frames of a scenario's
-//! flythrough.
+//! flythrough. The billboards' deferred light (`forest_light`, a full-screen triangle per
+//! species) is counted apart: llvmpipe counts its invocations for every stamp of the
+//! triangle, the stencil test's rejects too, whose shader does not run.
 //!
 //! A forest pixel shown is one whose depth changes when the scene's trees are left out: the
 //! frame is rendered twice, once as it is and once without its placed trees and scattered
@@ -18,15 +20,15 @@ use sylva::gpu::GpuContext;
 use sylva::lightfield::LightFieldBake;
 use sylva::{Renderer, Scene};
 
-/// Frame `k` of `scene` rendered alone, its forest streamed in first: its depth and the forest
-/// pass's fragment-shader invocations.
-fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], k: u64, size: (u32, u32)) -> anyhow::Result<(Vec<f32>, u64)> {
+/// Frame `k` of `scene` rendered alone, its forest streamed in first: its depth and the
+/// fragment-shader invocations of the forest pass and of the billboards' light.
+fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], k: u64, size: (u32, u32)) -> anyhow::Result<(Vec<f32>, [u64; 2])> {
     let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, lightfields, COLOR_FORMAT);
     let target = HeadlessTarget::new(&ctx.device, size);
     let input = scene.frame_input(k);
     renderer.stream_forest_now(scene, &input);
     let mut timer = GpuTimer::with_statistics(&ctx.device, &ctx.queue).ok_or_else(|| anyhow::anyhow!("the adapter has no pipeline statistics"))?;
-    let mut invocations = 0;
+    let mut invocations = [0; 2];
     // The shadow maps of a frame out of sequence are drawn over its first frames: the last of
     // three is measured.
     for pass in 0..3 {
@@ -39,7 +41,8 @@ fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], k: u6
         let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
         if pass == 2 {
             let counts = timer.read_statistics(&ctx.device, &ctx.queue);
-            invocations = counts.iter().filter(|(name, _)| *name == "forest").map(|(_, c)| c.fragment_invocations).sum();
+            let of = |pass: &str| counts.iter().filter(|(name, _)| *name == pass).map(|(_, c)| c.fragment_invocations).sum();
+            invocations = [of("forest"), of("forest_light")];
         }
     }
     Ok((target.read_depth(&ctx.device), invocations))
@@ -62,12 +65,12 @@ fn main() -> anyhow::Result<()> {
     let mut bare = Scene::build(&scenario)?;
     bare.trees.clear();
     bare.forest.clear();
-    println!("frame  forest invocations  forest pixels shown  per pixel");
+    println!("frame  forest invocations  forest pixels shown  per pixel  forest_light counted");
     for k in frames {
-        let (with_trees, invocations) = render(&ctx, &scene, &lightfields, k, size)?;
+        let (with_trees, [forest, light]) = render(&ctx, &scene, &lightfields, k, size)?;
         let (without, _) = render(&ctx, &bare, &lightfields, k, size)?;
         let shown = with_trees.iter().zip(&without).filter(|(a, b)| a != b).count();
-        println!("{k:>5}  {invocations:>18}  {shown:>19}  {:>9.2}", invocations as f64 / shown.max(1) as f64);
+        println!("{k:>5}  {forest:>18}  {shown:>19}  {:>9.2}  {light:>20}", forest as f64 / shown.max(1) as f64);
     }
     Ok(())
 }
