@@ -492,11 +492,11 @@ impl Renderer {
         self.tiles.update(&scene.forest, &scene.terrain.heightmap, eye, self.settings.forest_distance_m, TILES_PER_FRAME);
         let aspect = f64::from(size.0) / f64::from(size.1);
         let far = self.settings.draw_distance_m;
-        let frustum = crate::terrain::Frustum::from_view_proj(uniforms::culling_view_proj(input, aspect, far));
+        let view_proj = uniforms::culling_view_proj(input, aspect, far);
         let pixel_angle = 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(size.1);
         let trees = scene.trees.iter().chain(self.tiles.trees());
         let fade = forest_fade(&self.settings, scene);
-        forest.prepare(&self.device, queue, trees, input, &frustum, far, &self.settings.impostor, pixel_angle, fade)
+        forest.prepare(&self.device, queue, trees, input, view_proj, far, &self.settings.impostor, pixel_angle, fade)
     }
 
 }

@@ -3,6 +3,7 @@
 //! Pipelines are made on demand, one per mode, looked up by mode.
 
 mod far_switch;
+mod light;
 mod pipelines;
 
 pub use far_switch::FarSwitch;
@@ -140,6 +141,8 @@ struct SpeciesGpu {
     far: InstanceList,
     /// Whether this frame crossfades to the far mode.
     crossfade: bool,
+    /// The part of the picture this frame's far billboards cover (their light's scissor).
+    light_rect: light::CoveredRect,
     /// Whether this frame draws the mid mode between the two.
     mid_drawn: bool,
     /// Per shadow cascade, the trees casting into its map as of its last drawing.
@@ -181,59 +184,6 @@ impl SpeciesGpu {
     }
 }
 
-/// The target of the billboards' ids (`CARD_ID_FORMAT`), and its size.
-struct CardIds {
-    size: (u32, u32),
-    view: wgpu::TextureView,
-}
-
-impl CardIds {
-    fn new(device: &wgpu::Device, size: (u32, u32)) -> Self {
-        let texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("billboard ids"),
-            size: wgpu::Extent3d { width: size.0.max(1), height: size.1.max(1), depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: pipelines::CARD_ID_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
-        });
-        CardIds { size, view: texture.create_view(&Default::default()) }
-    }
-}
-
-/// The layout of the billboards' deferred light's inputs (`card_depth`, `card_ids` and
-/// `card_instances` in shaders/cards.inc.wgsl).
-fn card_light_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
-    let texture = |binding, sample_type| wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::FRAGMENT,
-        ty: wgpu::BindingType::Texture { sample_type, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
-        count: None,
-    };
-    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("billboard light"),
-        entries: &[
-            texture(0, wgpu::TextureSampleType::Depth),
-            texture(1, wgpu::TextureSampleType::Uint),
-            wgpu::BindGroupLayoutEntry {
-                binding: 2,
-                visibility: wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
-                count: None,
-            },
-        ],
-    })
-}
-
-/// The stencil mark of species `k`'s billboards: 1 + k (0 is no billboard; the scenario
-/// holds at most `MAX_SPECIES`, within the stencil's 8 bits).
-fn stencil_mark(k: usize) -> u32 {
-    const _: () = assert!(crate::scenario::MAX_SPECIES < 255);
-    k as u32 + 1
-}
-
 /// Forest pipelines and per-species resources.
 pub struct ForestPass {
     frame_layout: wgpu::BindGroupLayout,
@@ -245,7 +195,7 @@ pub struct ForestPass {
     card_light_layout: wgpu::BindGroupLayout,
     /// The ids the billboards' coverage writes, of the targets' size (made at the first
     /// frame and when the size changes).
-    card_ids: Option<CardIds>,
+    card_ids: Option<light::CardIds>,
     format: wgpu::TextureFormat,
     pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
     /// The depth pre-passes of the pipelines that draw cards, by the same key.
@@ -290,7 +240,7 @@ impl ForestPass {
             model_layout,
             lightfield_layout,
             species_layout,
-            card_light_layout: card_light_layout(device),
+            card_light_layout: light::card_light_layout(device),
             card_ids: None,
             format,
             pipelines: HashMap::new(),
@@ -340,6 +290,7 @@ impl ForestPass {
             mid: InstanceList::new(device, 1),
             far: InstanceList::new(device, 1),
             crossfade: false,
+            light_rect: light::CoveredRect::EMPTY,
             mid_drawn: false,
             casters: std::array::from_fn(|_| InstanceList::new(device, 1)),
         }
@@ -370,7 +321,7 @@ impl ForestPass {
         queue: &wgpu::Queue,
         trees: impl Iterator<Item = &'t Tree>,
         input: &FrameInput,
-        frustum: &Frustum,
+        view_proj: glam::DMat4,
         draw_distance: f64,
         params: &ImpostorParams,
         pixel_angle: f64,
@@ -378,6 +329,7 @@ impl ForestPass {
     ) -> u64 {
         let eye = input.camera.position;
         let sun_mu = input.sun.direction().z;
+        let frustum = Frustum::from_view_proj(view_proj);
         let switch = FarSwitch::new(params, pixel_angle);
         let lod_on = self.pipelines.contains_key(&(self.impostor.far_mode, Role::Far)) && self.impostor.far_mode != self.mode;
         let mid_on = lod_on && switch.has_mid() && pipelines::wanted_mid(self.mode, &self.impostor);
@@ -385,6 +337,8 @@ impl ForestPass {
         let mut mid_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
         // With their distances: the far mode keeps early depth testing, so it draws front to back.
         let mut far_lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
+        let mut far_rects = vec![light::CoveredRect::EMPTY; self.species.len()];
+        let projection = light::Projection::new(view_proj);
         let mut drawn = 0;
         for t in trees {
             let (centre, radius) = self.bounding_sphere(t, eye);
@@ -418,9 +372,11 @@ impl ForestPass {
             }
             if distance > FADE_FROM * switch_m {
                 far_lists[t.species].push((distance, instance));
+                far_rects[t.species].add_sphere(&projection, centre, radius);
             }
         }
-        for (((s, near), mid), far) in self.species.iter_mut().zip(&near_lists).zip(&mid_lists).zip(&mut far_lists) {
+        for ((((s, near), mid), far), rect) in self.species.iter_mut().zip(&near_lists).zip(&mid_lists).zip(&mut far_lists).zip(far_rects) {
+            s.light_rect = rect;
             s.near.upload(device, queue, near);
             s.mid.upload(device, queue, mid);
             s.far.upload_sorted(device, queue, far);
@@ -461,7 +417,7 @@ impl ForestPass {
             None => by_mode.push((mode.name(), u64::from(n))),
         };
         if self.card_ids.as_ref().is_none_or(|ids| ids.size != targets.size) {
-            self.card_ids = Some(CardIds::new(device, targets.size));
+            self.card_ids = Some(light::CardIds::new(device, targets.size));
         }
         let Some(ids) = &self.card_ids else { unreachable!("made above") };
         let [forest_probe, light_probe] = probes;
@@ -471,7 +427,7 @@ impl ForestPass {
         pass.set_bind_group(0, frame_bind_group, &[]);
         // Every tree that writes depth first, so that the billboards' marks stand only where
         // they are nearest.
-        let mut cards = Vec::new();
+        let mut cards: Vec<light::CardDraw<'_>> = Vec::new();
         for (k, s) in self.species.iter().enumerate() {
             // Every tree pipeline reads the light field: a species without one is not drawn.
             let Some((textures, _)) = &s.lightfield else {
@@ -508,34 +464,14 @@ impl ForestPass {
             let Some((textures, _)) = &s.lightfield else { unreachable!("only species with light fields draw cards") };
             pass.set_bind_group(2, &textures.bind_group, &[]);
             pass.set_bind_group(3, &s.uniform_group, &[]);
-            pass.set_stencil_reference(stencil_mark(k));
+            pass.set_stencil_reference(light::stencil_mark(k));
             pass.set_pipeline(&self.depth_pipelines[&key]);
             s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
         }
         let forest_work = pass.finish();
 
-        let mut pass = crate::render::begin_scene_pass(encoder, "forest_light", targets, crate::render::DepthUse::default(), None, light_probe);
-        pass.set_bind_group(0, frame_bind_group, &[]);
-        for &(k, list, key) in &cards {
-            let s = &self.species[k];
-            let Some((textures, _)) = &s.lightfield else { unreachable!("only species with light fields draw cards") };
-            let inputs = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("billboard light"),
-                layout: &self.card_light_layout,
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(targets.depth.depth_only()) },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&ids.view) },
-                    wgpu::BindGroupEntry { binding: 2, resource: list.buffer.as_entire_binding() },
-                ],
-            });
-            pass.set_bind_group(1, &inputs, &[]);
-            pass.set_bind_group(2, &textures.bind_group, &[]);
-            pass.set_bind_group(3, &s.uniform_group, &[]);
-            pass.set_stencil_reference(stencil_mark(k));
-            pass.set_pipeline(&self.pipelines[&key]);
-            pass.draw(0..3, 0..1);
-        }
-        ([forest_work, pass.finish()], by_mode)
+        let light_work = self.record_light(device, encoder, targets, frame_bind_group, ids, &cards, light_probe);
+        ([forest_work, light_work], by_mode)
     }
 
     /// Uploads the trees (of `trees`) that cast into shadow cascade `cascade`'s map while it
