@@ -1,13 +1,14 @@
 //! WGSL sources, composed from the files in `shaders/`: each pipeline's file is prefixed with
 //! the shared `frame.inc.wgsl` (and the tree pipelines' with `views.inc.wgsl` and
-//! `lightfield.inc.wgsl`; the impostors' is followed by their cards', `cards.inc.wgsl`). The
+//! `lightfield.inc.wgsl`; the impostors' is followed by their reconstructions',
+//! `reconstruct.inc.wgsl`, and their cards', `cards.inc.wgsl`). The
 //! files are built into the binary; the viewer can read them from a folder instead, to
 //! hot-reload them.
 
 use std::path::Path;
 
 /// Every shader file with its built-in text; the pipelines are the files without `.inc`.
-const FILES: [(&str, &str); 8] = [
+const FILES: [(&str, &str); 9] = [
     ("frame.inc.wgsl", include_str!("../../shaders/frame.inc.wgsl")),
     ("views.inc.wgsl", include_str!("../../shaders/views.inc.wgsl")),
     ("lightfield.inc.wgsl", include_str!("../../shaders/lightfield.inc.wgsl")),
@@ -15,6 +16,7 @@ const FILES: [(&str, &str); 8] = [
     ("terrain.wgsl", include_str!("../../shaders/terrain.wgsl")),
     ("tree_mesh.wgsl", include_str!("../../shaders/tree_mesh.wgsl")),
     ("impostor.wgsl", include_str!("../../shaders/impostor.wgsl")),
+    ("reconstruct.inc.wgsl", include_str!("../../shaders/reconstruct.inc.wgsl")),
     ("cards.inc.wgsl", include_str!("../../shaders/cards.inc.wgsl")),
 ];
 
@@ -76,7 +78,7 @@ impl ShaderSet {
         }
         files.push(file);
         if name == "impostor" {
-            files.push("cards.inc.wgsl");
+            files.extend(["reconstruct.inc.wgsl", "cards.inc.wgsl"]);
         }
         files.into_iter().map(|f| (f, self.text(f))).collect()
     }
@@ -187,6 +189,8 @@ mod tests {
         assert_eq!(set.locate("impostor", views_start), ("views.inc.wgsl", 1));
         assert!(set.source("impostor").contains(set.text("lightfield.inc.wgsl")));
         assert!(set.source("impostor").ends_with(set.text("cards.inc.wgsl")));
+        let line = set.source("impostor").lines().position(|l| l.contains("fn reconstruct_hybrid(")).unwrap() + 1;
+        assert_eq!(set.locate("impostor", line).0, "reconstruct.inc.wgsl");
         let line = set.source("impostor").lines().position(|l| l.contains("fn vs_card_depth(")).unwrap() + 1;
         assert_eq!(set.locate("impostor", line).0, "cards.inc.wgsl");
     }

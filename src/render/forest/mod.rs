@@ -3,12 +3,14 @@
 //! Pipelines are made on demand, one per mode, looked up by mode.
 
 mod far_switch;
+mod instances;
 mod light;
 mod pipelines;
 
 pub use far_switch::FarSwitch;
 pub(super) use pipelines::{wanted_far, wanted_mid};
 use far_switch::FADE_FROM;
+use instances::{instance_layout, InstanceList, TreeInstance};
 use super::shaders::ShaderSet;
 use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
 use crate::lightfield::far_field::FarField;
@@ -21,18 +23,6 @@ use crate::budget::{PassProbe, PassWork, ProbedPass};
 use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
 use std::sync::Arc;
-
-/// Per-instance data; keep in sync with `InstanceIn` in impostor.wgsl and `TreeInstanceIn`
-/// in tree_mesh.wgsl.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-struct TreeInstance {
-    base: [f32; 3],
-    height: f32,
-    yaw: [f32; 2],
-    /// Spacing to the neighbours (metres, < 0: none) and the ground normal's z.
-    stand: [f32; 2],
-}
 
 /// Keep in sync with `Species` in impostor.wgsl.
 #[repr(C)]
@@ -61,66 +51,6 @@ enum Role {
     /// Trees between the main and the far mode's bands, fading in from the one and out into
     /// the other.
     Mid = 3,
-}
-
-/// Instances of one species for one pipeline.
-struct InstanceList {
-    buffer: wgpu::Buffer,
-    count: u32,
-}
-
-impl InstanceList {
-    fn new(device: &wgpu::Device, capacity: usize) -> Self {
-        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("tree instances"),
-            size: (capacity.max(1) * std::mem::size_of::<TreeInstance>()) as u64,
-            // Storage too: the billboards' deferred light reads them by the instance it drew.
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        InstanceList { buffer, count: 0 }
-    }
-
-    /// Uploads `list`, growing the buffer to the next power of two when it is too small.
-    fn upload(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, list: &[TreeInstance]) {
-        let bytes: &[u8] = bytemuck::cast_slice(list);
-        if bytes.len() as u64 > self.buffer.size() {
-            *self = InstanceList::new(device, list.len().next_power_of_two());
-        }
-        queue.write_buffer(&self.buffer, 0, bytes);
-        self.count = list.len() as u32;
-    }
-
-    /// Uploads the instances of `keyed` in increasing order of their keys (nearest first, for
-    /// the early depth test).
-    fn upload_sorted(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, keyed: &mut [(f64, TreeInstance)]) {
-        keyed.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        let list: Vec<TreeInstance> = keyed.iter().map(|(_, t)| *t).collect();
-        self.upload(device, queue, &list);
-    }
-}
-
-impl TreeInstance {
-    /// Tree `t` for a camera at world `eye`.
-    fn of(t: &Tree, eye: glam::DVec3) -> Self {
-        let yaw = t.yaw_deg.to_radians();
-        TreeInstance {
-            base: (t.base - eye).as_vec3().to_array(),
-            height: t.height as f32,
-            yaw: [yaw.cos() as f32, yaw.sin() as f32],
-            stand: [t.spacing_m as f32, t.ground_normal_z as f32],
-        }
-    }
-}
-
-const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 4] = wgpu::vertex_attr_array![5 => Float32x3, 6 => Float32, 7 => Float32x2, 8 => Float32x2];
-
-fn instance_layout() -> wgpu::VertexBufferLayout<'static> {
-    wgpu::VertexBufferLayout {
-        array_stride: std::mem::size_of::<TreeInstance>() as u64,
-        step_mode: wgpu::VertexStepMode::Instance,
-        attributes: &INSTANCE_ATTRIBUTES,
-    }
 }
 
 struct SpeciesGpu {
