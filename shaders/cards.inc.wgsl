@@ -79,7 +79,7 @@ fn vs_shadow_card(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ShadowCard
 // path, the shadow lookup, haze) runs once per pixel shown. Before, a second draw of every card
 // lit it, depth test `Equal`: that set up and rasterised every card a second time, and lit a
 // stamp once for each card with a pixel shown in it.
-// The depth pass carries only what coverage and the id need: llvmpipe sets up and
+// The coverage pass carries only what coverage and the id need: llvmpipe sets up and
 // interpolates every output of the vertex shader for each of a card's triangles and stamps.
 struct CardDepthOut {
     @builtin(position) position: vec4<f32>,

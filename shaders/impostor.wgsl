@@ -222,7 +222,8 @@ fn begin_ray(in: ProxyOut) {
 // one to the next smoothly as it recedes, and the pattern stays on the tree as it moves across
 // the screen). Trilinear filtering would read both, and llvmpipe skips the second only where
 // every pixel of a stamp reads a whole level: so each of the card's fetches (its coverage in
-// the depth pass, its colour, depth and the sun's path) costs about half as much.
+// the coverage pass, its colour, occlusion and the sun's path in its light) costs about half
+// as much.
 fn whole_level(lod: f32, uv: vec2<f32>) -> f32 {
     let texels = f32(species.counts.w) * exp2(-floor(lod));
     return floor(lod + grid_noise(floor(uv * texels)));

@@ -128,7 +128,8 @@ pub struct ForestPass {
     card_ids: Option<light::CardIds>,
     format: wgpu::TextureFormat,
     pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
-    /// The depth pre-passes of the pipelines that draw cards, by the same key.
+    /// The coverage passes of the pipelines that draw cards (their depth, ids and stencil
+    /// marks), by the same key.
     depth_pipelines: HashMap<(TreeMode, Role), wgpu::RenderPipeline>,
     /// Depth-only pipelines into the sun's shadow map, by mode.
     shadow_pipelines: HashMap<TreeMode, wgpu::RenderPipeline>,
