@@ -21,11 +21,11 @@ mod uniforms;
 pub use shaders::{all as shader_sources, source as shader_source, views_include, ShaderSet};
 pub use plan::RenderPlan;
 pub use targets::{DepthTarget, RenderTargets, DEPTH_FORMAT};
-pub(crate) use targets::{begin_scene_pass, DepthUse};
+pub(crate) use targets::{begin_scene_pass, frame_texture, DepthUse};
 pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
-use crate::budget::{GpuTimer, PassWork, ProbedPass};
+use crate::budget::{GpuTimer, PassProbe, PassWork, ProbedPass};
 use crate::forest::canopy::CoverageMap;
 use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
@@ -46,6 +46,14 @@ pub struct FrameInput {
     pub sim_time_s: f64,
     /// The sun.
     pub sun: SunPosition,
+}
+
+/// The probes of the next passes, `names`, when the frame is timed.
+fn pass_probes<'t, const N: usize>(timer: Option<&'t mut GpuTimer>, names: [&'static str; N]) -> [Option<PassProbe<'t>>; N] {
+    match timer {
+        Some(t) => t.passes(names).map(Some),
+        None => [const { None }; N],
+    }
 }
 
 /// What a frame drew.
@@ -336,19 +344,13 @@ impl Renderer {
             }
             passes.push((name, pass.finish()));
         }
-        let probes = match timer.as_deref_mut() {
-            Some(t) => t.passes(["terrain", "terrain_shade"]).map(Some),
-            None => [None, None],
-        };
+        let probes = pass_probes(timer.as_deref_mut(), ["terrain", "terrain_shade"]);
         let [depth, shade] = self.terrain.record(encoder, targets, &self.frame_bind_group, probes);
         passes.push(("terrain", depth));
         passes.push(("terrain_shade", shade));
         let mut trees_by_mode = Vec::new();
         if let Some(forest) = &mut self.forest {
-            let probes = match timer.as_deref_mut() {
-                Some(t) => t.passes(["forest", "forest_light"]).map(Some),
-                None => [None, None],
-            };
+            let probes = pass_probes(timer.as_deref_mut(), ["forest", "forest_light"]);
             let ([work, light], by_mode) = forest.record(&self.device, encoder, targets, &self.frame_bind_group, probes, false);
             passes.push(("forest", work));
             passes.push(("forest_light", light));
@@ -376,10 +378,7 @@ impl Renderer {
         self.write_frame_uniforms(queue, input, targets, false);
         let drawn = self.prepare_forest(queue, scene, input, targets.view_size());
         if let Some(forest) = &mut self.forest {
-            let probes = match timer {
-                Some(t) => t.passes(["forest", "forest_light"]).map(Some),
-                None => [None, None],
-            };
+            let probes = pass_probes(timer, ["forest", "forest_light"]);
             forest.record(&self.device, encoder, targets, &self.frame_bind_group, probes, true);
         }
         drawn

@@ -15,16 +15,8 @@ pub(super) struct CardIds {
 
 impl CardIds {
     pub(super) fn new(device: &wgpu::Device, size: (u32, u32)) -> Self {
-        let texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("billboard ids"),
-            size: wgpu::Extent3d { width: size.0.max(1), height: size.1.max(1), depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: pipelines::CARD_ID_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
-        });
+        let usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING;
+        let texture = crate::render::frame_texture(device, "billboard ids", (size.0.max(1), size.1.max(1)), pipelines::CARD_ID_FORMAT, usage);
         CardIds { size, view: texture.create_view(&Default::default()) }
     }
 }
@@ -143,7 +135,6 @@ impl ForestPass {
         let origin = targets.viewport.map_or((0, 0), |[x, y, _, _]| (x, y));
         for &(k, list, key) in cards {
             let s = &self.species[k];
-            let Some((textures, _)) = &s.lightfield else { unreachable!("only species with light fields draw cards") };
             let Some([x, y, w, h]) = s.light_rect.pixels(targets.view_size()) else {
                 continue;
             };
@@ -158,8 +149,7 @@ impl ForestPass {
             });
             pass.set_scissor_rect(origin.0 + x, origin.1 + y, w, h);
             pass.set_bind_group(1, &inputs, &[]);
-            pass.set_bind_group(2, &textures.bind_group, &[]);
-            pass.set_bind_group(3, &s.uniform_group, &[]);
+            s.bind(&mut pass);
             pass.set_stencil_reference(stencil_mark(k));
             pass.set_pipeline(&self.pipelines[&key]);
             pass.draw(0..3, 0..1);

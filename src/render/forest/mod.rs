@@ -91,6 +91,18 @@ enum Proxy<'a> {
 }
 
 impl SpeciesGpu {
+    /// Binds the species' light field (group 2) and uniforms (group 3), which every tree
+    /// pipeline reads; false, binding nothing, for a species without a light field (its trees
+    /// are not drawn).
+    fn bind(&self, pass: &mut wgpu::RenderPass<'_>) -> bool {
+        let Some((textures, _)) = &self.lightfield else {
+            return false;
+        };
+        pass.set_bind_group(2, &textures.bind_group, &[]);
+        pass.set_bind_group(3, &self.uniform_group, &[]);
+        true
+    }
+
     /// Draws `list`'s instances with the bound pipeline, each as `proxy`.
     fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, proxy: Proxy<'_>) {
         match proxy {
@@ -360,12 +372,9 @@ impl ForestPass {
         // they are nearest.
         let mut cards: Vec<light::CardDraw<'_>> = Vec::new();
         for (k, s) in self.species.iter().enumerate() {
-            // Every tree pipeline reads the light field: a species without one is not drawn.
-            let Some((textures, _)) = &s.lightfield else {
+            if !s.bind(&mut pass) {
                 continue;
-            };
-            pass.set_bind_group(2, &textures.bind_group, &[]);
-            pass.set_bind_group(3, &s.uniform_group, &[]);
+            }
             if self.mode == TreeMode::Geometry {
                 if s.near.count > 0 {
                     pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
@@ -392,9 +401,7 @@ impl ForestPass {
         }
         for &(k, list, key) in &cards {
             let s = &self.species[k];
-            let Some((textures, _)) = &s.lightfield else { unreachable!("only species with light fields draw cards") };
-            pass.set_bind_group(2, &textures.bind_group, &[]);
-            pass.set_bind_group(3, &s.uniform_group, &[]);
+            s.bind(&mut pass);
             pass.set_stencil_reference(light::stencil_mark(k));
             pass.set_pipeline(&self.depth_pipelines[&key]);
             s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
@@ -458,13 +465,11 @@ impl ForestPass {
         pass.set_bind_group(0, frame_bind_group, &[]);
         pass.set_pipeline(pipeline);
         for s in &self.species {
-            let Some((textures, _)) = &s.lightfield else {
-                continue;
-            };
             // Drawn even when empty: a band's draws are then one per species, whatever trees it
             // holds, and the bench compares work, not where the trees fall.
-            pass.set_bind_group(2, &textures.bind_group, &[]);
-            pass.set_bind_group(3, &s.uniform_group, &[]);
+            if !s.bind(pass) {
+                continue;
+            }
             let proxy = if mode == TreeMode::Geometry {
                 Proxy::Mesh
             } else if pipelines::card_proxy(mode, Role::All, true) {
