@@ -43,6 +43,17 @@ struct Frame {
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 
+// UNIFORM_BRANCHES: no shader branches or ends a loop on a condition made of uniforms alone
+// (frame, species, terrain or canopy values and constants). lavapipe (Mesa 22.3) finds such
+// conditions when it builds a pipeline and then, at every bind of that pipeline and every
+// change of its uniform buffers, clones the shader, puts the uniforms' current values in,
+// re-optimises it and fetches it from the shader cache, unless the result came out less than
+// half smaller, in which case it stops trying. A reconstruction whose iteration count was
+// such a uniform unrolled bigger, so it never stopped: measured on the demo's valley (frames
+// 560-619), 1-8 mid-size trees made the forest pass 0.87 cu dearer with no pixel drawn at
+// all. llvmpipe runs both sides of a branch anyway, so a select costs the same; a loop's bound
+// joins a break that depends on the pixel, which lavapipe cannot evaluate in advance.
+
 // A triangle over the whole picture on the far plane (reversed Z: depth 0), for the passes
 // that shade every pixel left to them (the sky, the terrain's light); ndc is the pixel's
 // clip-space position.
@@ -78,16 +89,10 @@ fn map_visibility(rel: vec3<f32>) -> vec2<f32> {
 // `map_visibility` at a point given by where it lies in the near and the far map (the maps
 // are orthographic, so a vertex shader may find both and let them be interpolated).
 fn cascade_visibility(p_near: vec3<f32>, p_far: vec3<f32>) -> vec2<f32> {
-    if (frame.shadow.x < 0.5) {
-        return vec2<f32>(1.0, 0.0);
-    }
     // Across the near cascade's edge each point takes one cascade or the other, the near one
     // with the probability of its share, by a noise fixed to the far map's texels (so it stays
     // put on the ground): one filtered lookup a pixel, where a blend would cost two.
-    var near_share = 0.0;
-    if (frame.shadow_layers.x >= 0.0) {
-        near_share = region_share(p_near.xy, frame.shadow_near_region);
-    }
+    let near_share = select(0.0, region_share(p_near.xy, frame.shadow_near_region), frame.shadow_layers.x >= 0.0);
     let use_near = near_share > texel_noise(p_far.xy);
     let p = select(p_far, p_near, use_near);
     let layer = i32(select(frame.shadow_layers.y, frame.shadow_layers.x, use_near));
@@ -99,7 +104,10 @@ fn cascade_visibility(p_near: vec3<f32>, p_far: vec3<f32>) -> vec2<f32> {
     // The far map's texels (metres across, with a bias of three) hold the ground's and the
     // crowns' large shadows but not the neighbours' shade between trees: only the near
     // cascade counts as holding a point's shadows (y).
-    return select(vec2<f32>(mix(1.0, lit, far_share), 0.0), vec2<f32>(lit, 1.0), use_near);
+    let visibility = select(vec2<f32>(mix(1.0, lit, far_share), 0.0), vec2<f32>(lit, 1.0), use_near);
+    // Without shadows this frame the lookup above read a map that holds none: it counts for
+    // nothing (selects on the frame's flags, not branches: see UNIFORM_BRANCHES).
+    return select(vec2<f32>(1.0, 0.0), visibility, frame.shadow.x >= 0.5);
 }
 
 // A stand seen from afar, by its crowns' optical depths along the view (tau_v) and towards
@@ -123,10 +131,8 @@ fn stand_statistics(tau_v: f32, tau_l: f32, correlation: f32) -> vec2<f32> {
 // trees fade out and the canopy layer fades in (`fade`: from, to; to = 0: no trees drawn, all
 // canopy): 0 before it, 1 past it.
 fn canopy_weight(distance_m: f32, fade: vec2<f32>) -> f32 {
-    if (fade.y <= 0.0) {
-        return 1.0;
-    }
-    return clamp((distance_m - fade.x) / max(fade.y - fade.x, 1e-3), 0.0, 1.0);
+    // A select, not a branch, on the uniform `fade` (see UNIFORM_BRANCHES above).
+    return select(1.0, clamp((distance_m - fade.x) / max(fade.y - fade.x, 1e-3), 0.0, 1.0), fade.y > 0.0);
 }
 
 

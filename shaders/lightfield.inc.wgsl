@@ -68,11 +68,9 @@ fn dither(pixel: vec2<f32>) -> f32 {
 // Whether a pixel of a tree at `distance` metres is dithered away as the forest fades out
 // towards its edge, so the streamed forest ends softly instead of along a line.
 fn faded_out(pixel: vec2<f32>, distance: f32) -> bool {
-    if (species.lod.w <= 0.0) {
-        return false;
-    }
     let fade = clamp((distance - species.lod.z) / max(species.lod.w - species.lod.z, 1e-3), 0.0, 1.0);
-    return dither(pixel) < fade;
+    // `&`, not `&&`: no branch on the uniform alone (UNIFORM_BRANCHES in frame.inc.wgsl).
+    return (species.lod.w > 0.0) & (dither(pixel) < fade);
 }
 
 // Texture coordinates of local point p in view `view`.

@@ -126,7 +126,10 @@ fn reconstruct_billboard(w: ViewWeights) -> Hit {
 fn iterate(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> vec2<f32> {
     var t = t_start;
     var previous = t_start;
-    for (var k = 0u; k < species.counts.y; k++) {
+    // At least one turn (the scenario asks for 1-16), and the bound joins the convergence
+    // test in one break: see UNIFORM_BRANCHES in frame.inc.wgsl.
+    var k = 0u;
+    loop {
         var next = 0.0;
         var total = 0.0;
         for (var i = 0u; i < 3u; i++) {
@@ -141,7 +144,8 @@ fn iterate(w: ViewWeights, t_start: f32, t_in: f32, t_out: f32) -> vec2<f32> {
         }
         previous = t;
         t = clamp(next / total, t_in, t_out);
-        if (abs(t - previous) < species.params.x) {
+        k++;
+        if ((abs(t - previous) < species.params.x) | (k >= species.counts.y)) {
             break;
         }
     }
@@ -173,7 +177,10 @@ fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: boo
             previous[i] = min(previous[i], -1e-6);
         }
     }
-    for (var k = 1u; k <= steps; k++) {
+    // At least one step (every caller asks for one or more), and the bound joins the test for
+    // every view's hit in one break: see UNIFORM_BRANCHES in frame.inc.wgsl.
+    var k = 1u;
+    loop {
         let t = t_from + f32(k) * dt;
         for (var i = 0u; i < 3u; i++) {
             if (hit[i]) {
@@ -202,9 +209,10 @@ fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: boo
             }
             previous[i] = g;
         }
-        if (all(hit)) {
+        if (all(hit) | (k >= steps)) {
             break;
         }
+        k++;
     }
     var h: Hit;
     var total = 0.0;

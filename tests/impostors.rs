@@ -319,14 +319,17 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     // uses up close, and lights it deferred, at the point its depth holds: the same rays and
     // lighting but for the last bits, so a few pixels differ by one level (and a silhouette
     // pixel whose interpolated ray differs in its last bit may flip the coverage test). None
-    // is the near mode's.
+    // is the near mode's. How many round the other way depends on the CPU llvmpipe compiles
+    // for, not on the picture: 12 of 3,885 on an AMD EPYC, 23 on an Intel Xeon (every one a
+    // single level in a single channel), so the count is bounded at 1 in 100, and what
+    // differs by more at 1 in 1,000.
     assert!(render_with_far(&f, distance * 2.0, &input).image == hybrid.image);
     let far_only = render_with_far(&f, distance * 0.5, &input);
     let covered = billboard.image.pixels().filter(|p| p[3] > 0).count();
     let differing: Vec<_> =
         far_only.image.pixels().zip(billboard.image.pixels()).zip(hybrid.image.pixels()).filter(|((m, b), _)| m != b).collect();
     eprintln!("past the band: {} of {covered} covered pixels differ from the billboard mode's", differing.len());
-    assert!(differing.len() * 200 <= covered, "{} of {covered} pixels differ from the billboard mode's", differing.len());
+    assert!(differing.len() * 100 <= covered, "{} of {covered} pixels differ from the billboard mode's", differing.len());
     let off_by_one = |m: &image::Rgba<u8>, b: &image::Rgba<u8>| m[3] == b[3] && (0..3).all(|c| m[c].abs_diff(b[c]) <= 1);
     let flipped = differing.iter().filter(|((m, b), _)| !off_by_one(m, b)).count();
     assert!(flipped * 1000 <= covered, "{flipped} of {covered} pixels differ by more than a level");
