@@ -9,6 +9,13 @@
 //! layers. Depth, not colour, because the canopy layer and the shadows also change the
 //! ground's colour where trees stand.
 //!
+//! llvmpipe counts 16 invocations for every 4 × 4 block a triangle's shader runs on, however
+//! few of its pixels the triangle covers (`ps_invocations *= LP_RASTER_BLOCK_SIZE²`). So the
+//! example also prints that granularity's floor, 16 × the blocks of the picture's 4 × 4 grid
+//! that hold a forest pixel shown, per forest pixel shown (what a forest drawn with each such
+//! block shaded once and no other would count), and the forest pass's invocations over it:
+//! its overdraw in blocks.
+//!
 //! ```text
 //! cargo run --release --example overdraw -- scenarios/demo.ron 640x360 10 29 120 600
 //! ```
@@ -48,6 +55,18 @@ fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], k: u6
     Ok((target.read_depth(&ctx.device), invocations))
 }
 
+/// How many blocks of the 4 × 4 grid over a picture `width` pixels wide (rows of `mask`) hold
+/// a pixel set in `mask`.
+fn blocks_holding(mask: &[bool], width: usize) -> usize {
+    let height = mask.len() / width;
+    let mut blocks = std::collections::HashSet::new();
+    for (i, _) in mask.iter().enumerate().filter(|&(_, &m)| m) {
+        blocks.insert((i % width / 4, i / width / 4));
+    }
+    debug_assert!(blocks.len() <= width.div_ceil(4) * height.div_ceil(4));
+    blocks.len()
+}
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [path, size, frames @ ..] = args.as_slice() else {
@@ -65,12 +84,19 @@ fn main() -> anyhow::Result<()> {
     let mut bare = Scene::build(&scenario)?;
     bare.trees.clear();
     bare.forest.clear();
-    println!("frame  forest invocations  forest pixels shown  per pixel  forest_light counted");
+    println!("frame  forest invocations  forest pixels shown  per pixel  block floor  per floor  forest_light counted");
     for k in frames {
         let (with_trees, [forest, light]) = render(&ctx, &scene, &lightfields, k, size)?;
         let (without, _) = render(&ctx, &bare, &lightfields, k, size)?;
-        let shown = with_trees.iter().zip(&without).filter(|(a, b)| a != b).count();
-        println!("{k:>5}  {forest:>18}  {shown:>19}  {:>9.2}  {light:>20}", forest as f64 / shown.max(1) as f64);
+        let is_shown: Vec<bool> = with_trees.iter().zip(&without).map(|(a, b)| a != b).collect();
+        let shown = is_shown.iter().filter(|&&s| s).count().max(1);
+        let floor = 16 * blocks_holding(&is_shown, size.0 as usize) as u64;
+        println!(
+            "{k:>5}  {forest:>18}  {shown:>19}  {:>9.2}  {:>11.2}  {:>9.2}  {light:>20}",
+            forest as f64 / shown as f64,
+            floor as f64 / shown as f64,
+            forest as f64 / floor.max(1) as f64
+        );
     }
     Ok(())
 }
