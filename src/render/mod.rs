@@ -414,7 +414,13 @@ impl Renderer {
             self.cascades_used[k] = k + 1 == shadow::CASCADES || sees_ground_inside(scene, input, size, self.settings.draw_distance_m, &wanted);
             if self.cascades_used[k] {
                 let bands = wanted.refresh_bands(per_frame, shadow::REFRESH_BANDS[k]);
-                jobs[k] = self.shadow_cache[k].advance(&wanted, &wanted.ahead(per_frame, bands), bands);
+                // A refresh's bands share its trees out evenly rather than its rows, so that no
+                // frame of it draws the whole forest's shade while the others draw bare ground.
+                let tiles = &self.tiles;
+                let plan = |key: &shadow_cache::CascadeKey, of: u32| {
+                    shadow_job::balanced_edges(&shadow_job::row_costs(key, camera, scene.trees.iter().chain(tiles.trees())), of)
+                };
+                jobs[k] = self.shadow_cache[k].advance_planned(&wanted, &wanted.ahead(per_frame, bands), bands, plan);
             }
         }
         jobs

@@ -259,8 +259,9 @@ impl CascadeKey {
 pub struct CascadeCache {
     /// Which layer of the pair is sampled, and what it holds.
     front: Option<(u32, CascadeKey)>,
-    /// The successor being drawn into the other layer, its next band and its bands in all.
-    pending: Option<(CascadeKey, u32, u32)>,
+    /// The successor being drawn into the other layer, its next band and its bands' edges
+    /// (window rows, top down).
+    pending: Option<(CascadeKey, u32, Vec<u32>)>,
     /// Whether the last frame scrolled the front map: with a successor under way, the two take
     /// turns unless the map falls behind.
     scrolled_last: bool,
@@ -277,14 +278,22 @@ impl CascadeCache {
         *self = CascadeCache::default();
     }
 
+    /// `advance_planned` with equal bands.
+    #[cfg(test)]
+    pub fn advance(&mut self, wanted: &CascadeKey, lead: &CascadeKey, bands: u32) -> Option<ShadowJob> {
+        self.advance_planned(wanted, lead, bands, |_, of| super::shadow_job::even_edges(of))
+    }
+
     /// Decides this frame's drawing for a frame wanting `wanted`, with refreshes spread over
     /// `bands` frames; the returned layer is of the pair (0 or 1). After it, [`front`] is the
     /// map to sample this frame (a scroll, or a refresh's last band, takes effect at once).
     /// `lead` is the key wanted where the camera will be when a refresh begun now ends
     /// (`CascadeKey::ahead`; `wanted` itself for a camera at rest): a successor is begun as
     /// soon as the map would not serve there, and drawn for there, so that a moving camera
-    /// finds it ready.
-    pub fn advance(&mut self, wanted: &CascadeKey, lead: &CascadeKey, bands: u32) -> Option<ShadowJob> {
+    /// finds it ready. `plan` lays a refresh's bands out when one begins: given its key and
+    /// its number of bands, their edges in window rows, top down, from 0 to `SHADOW_SIZE`
+    /// (`shadow_job::balanced_edges`).
+    pub fn advance_planned(&mut self, wanted: &CascadeKey, lead: &CascadeKey, bands: u32, plan: impl FnOnce(&CascadeKey, u32) -> Vec<u32>) -> Option<ShadowJob> {
         let bands = bands.max(1);
         let Some((layer, front)) = self.front.filter(|(_, key)| key.can_follow(wanted)) else {
             let layer = self.front.map_or(0, |(l, _)| 1 - l);
@@ -307,19 +316,24 @@ impl CascadeCache {
             return None;
         }
         let back = 1 - layer;
-        let (target, band, of) = match self.pending.take() {
+        let (target, band, edges) = match self.pending.take() {
             // Finish a refresh while its map would still do, so a camera that keeps moving
             // still gets new maps; in the bands it was begun with.
-            Some((pending, band, of)) if pending.covers(wanted) => (pending, band, of),
-            _ if lead.covers(wanted) => (*lead, 0, bands),
-            _ => (*wanted, 0, bands),
+            Some((pending, band, edges)) if pending.covers(wanted) => (pending, band, edges),
+            _ => {
+                let target = if lead.covers(wanted) { *lead } else { *wanted };
+                let edges = plan(&target, bands);
+                debug_assert!(edges.len() as u32 == bands + 1 && edges.windows(2).all(|w| w[0] < w[1]));
+                (target, 0, edges)
+            }
         };
-        if band + 1 == of {
+        let job = ShadowJob::band_of(back, target, band, &edges);
+        if band as usize + 2 == edges.len() {
             self.front = Some((back, target));
         } else {
-            self.pending = Some((target, band + 1, of));
+            self.pending = Some((target, band + 1, edges));
         }
-        Some(ShadowJob::band(back, target, band, of))
+        Some(job)
     }
 }
 

@@ -42,11 +42,18 @@ impl ShadowJob {
         ShadowJob { layer, key, rect: [0, 0, SHADOW_SIZE, SHADOW_SIZE], clears_layer: true }
     }
 
-    /// Band `band` of the `of` horizontal bands of a new map for `key`, top down; band 0
+    /// Band `band` of the `of` equal horizontal bands of a new map for `key`, top down; band 0
     /// clears the layer.
+    #[cfg(test)]
     pub fn band(layer: u32, key: CascadeKey, band: u32, of: u32) -> Self {
-        let row = |b: u32| b * SHADOW_SIZE / of;
-        ShadowJob { layer, key, rect: [0, row(band), SHADOW_SIZE, row(band + 1) - row(band)], clears_layer: band == 0 }
+        Self::band_of(layer, key, band, &even_edges(of))
+    }
+
+    /// Band `band` of a new map for `key` whose bands lie between window rows `edges` (top
+    /// down, from 0 to `SHADOW_SIZE`); band 0 clears the layer.
+    pub fn band_of(layer: u32, key: CascadeKey, band: u32, edges: &[u32]) -> Self {
+        let (top, bottom) = (edges[band as usize], edges[band as usize + 1]);
+        ShadowJob { layer, key, rect: [0, top, SHADOW_SIZE, bottom - top], clears_layer: band == 0 }
     }
 
     /// The job's rectangle in the window's clip space: (x low, x high, y low, y high).
@@ -90,6 +97,64 @@ impl Piece {
     }
 }
 
+/// The edges of `of` equal bands of the window's rows, top down.
+pub fn even_edges(of: u32) -> Vec<u32> {
+    let of = of.clamp(1, SHADOW_SIZE);
+    (0..=of).map(|b| b * SHADOW_SIZE / of).collect()
+}
+
+/// The edges (window rows, top down, from 0 to `SHADOW_SIZE`) of `of` bands that share
+/// `row_cost` (a cost for each of the window's `SHADOW_SIZE` rows) out about evenly, each at
+/// least one row high: a refresh spread over `of` frames then costs each of them about the
+/// same, wherever in the window its trees stand. Equal bands where nothing costs.
+pub fn balanced_edges(row_cost: &[f64], of: u32) -> Vec<u32> {
+    debug_assert_eq!(row_cost.len(), SHADOW_SIZE as usize);
+    let of = of.clamp(1, SHADOW_SIZE);
+    let total: f64 = row_cost.iter().map(|c| c.max(0.0)).sum();
+    if !(total > 0.0 && total.is_finite()) {
+        return even_edges(of);
+    }
+    let mut edges = vec![0];
+    let mut sum = 0.0;
+    for (row, cost) in row_cost.iter().enumerate() {
+        sum += cost.max(0.0);
+        let bands_left = of - (edges.len() as u32 - 1);
+        let rows_left = SHADOW_SIZE - (row as u32 + 1);
+        // Close band b after this row once the rows so far hold b / of of the cost, or when
+        // the rows left are just enough for one each of the bands still to come.
+        let due = sum >= total * f64::from(edges.len() as u32) / f64::from(of);
+        if bands_left > 1 && (due || rows_left == bands_left - 1) {
+            edges.push(row as u32 + 1);
+        }
+    }
+    edges.push(SHADOW_SIZE);
+    edges
+}
+
+/// What drawing each row of `key`'s window costs, for [`balanced_edges`]: the trees standing
+/// in it (by the middle of their height, seen from `camera`), and the ground, which every row
+/// holds, as much in all as the trees (measured on the demo: a band of the far map with no
+/// tree in it cost 1.1 ms, the dearest 5.9 ms, with the sixteen bands' trees about as dear as
+/// their ground in all).
+pub fn row_costs<'t>(key: &CascadeKey, camera: DVec3, trees: impl Iterator<Item = &'t crate::scene::Tree>) -> Vec<f64> {
+    let n = SHADOW_SIZE as usize;
+    let mut cost = vec![0.0; n];
+    let view_proj = key.view_proj(camera);
+    let mut counted = 0.0_f64;
+    for t in trees {
+        let p = view_proj.project_point3(t.base + DVec3::Z * (0.5 * t.height) - camera);
+        if p.x.abs() <= 1.0 && p.y.abs() <= 1.0 {
+            // Clip y 1 is row 0, the window's top.
+            let row = ((1.0 - p.y) * 0.5 * n as f64) as usize;
+            cost[row.min(n - 1)] += 1.0;
+            counted += 1.0;
+        }
+    }
+    let ground = counted.max(1.0) / n as f64;
+    cost.iter_mut().for_each(|c| *c += ground);
+    cost
+}
+
 /// Window texels `lo..hi` shifted by `offset` on a texture of `SHADOW_SIZE`: the texture
 /// intervals they fall on, each with whether it wrapped past the edge.
 fn split(lo: u32, hi: u32, offset: u32) -> Vec<(u32, u32, bool)> {
@@ -127,6 +192,43 @@ mod tests {
         let v = job(0).volume(m);
         let p = m.inverse().project_point3(DVec3::new(0.3, 0.875, 0.5));
         assert!((v.project_point3(p) - DVec3::new(0.3, 0.0, 0.5)).length() < 1e-9);
+    }
+
+    #[test]
+    fn balanced_bands_share_the_cost_and_tile_the_window() {
+        let n = SHADOW_SIZE as usize;
+        let check = |edges: &[u32], of: usize| {
+            assert_eq!(edges.len(), of + 1);
+            assert_eq!((edges[0], edges[of]), (0, SHADOW_SIZE));
+            assert!(edges.windows(2).all(|w| w[0] < w[1]), "{edges:?}");
+        };
+        // Nothing costs, or every row the same: equal bands.
+        assert_eq!(balanced_edges(&vec![0.0; n], 8), even_edges(8));
+        assert_eq!(balanced_edges(&vec![1.0; n], 8), even_edges(8));
+        // Trees in the middle eighth, the ground everywhere: the bands there are narrow, and
+        // each band's share is within one row's cost of an even share.
+        let cost: Vec<f64> = (0..n).map(|r| 1.0 + if (n * 7 / 16..n * 9 / 16).contains(&r) { 30.0 } else { 0.0 }).collect();
+        let edges = balanced_edges(&cost, 8);
+        check(&edges, 8);
+        let total: f64 = cost.iter().sum();
+        for w in edges.windows(2) {
+            let share: f64 = cost[w[0] as usize..w[1] as usize].iter().sum();
+            assert!((share - total / 8.0).abs() <= 31.0, "{edges:?}: {share} of {total}");
+        }
+        assert!(edges[4] - edges[3] < SHADOW_SIZE / 16, "{edges:?}");
+        // All the cost in the last row: every band still gets a row.
+        let mut last = vec![0.0; n];
+        last[n - 1] = 5.0;
+        let edges = balanced_edges(&last, 16);
+        check(&edges, 16);
+        assert_eq!(edges[15], SHADOW_SIZE - 1);
+        // Bad costs fall back to equal bands.
+        assert_eq!(balanced_edges(&vec![f64::NAN; n], 4), even_edges(4));
+        // The bands' rectangles tile the window.
+        let key = key_at(0.0, 0.0);
+        let edges = balanced_edges(&cost, 8);
+        let rows: u32 = (0..8).map(|b| ShadowJob::band_of(0, key, b, &edges).rect[3]).sum();
+        assert_eq!(rows, SHADOW_SIZE);
     }
 
     #[test]
