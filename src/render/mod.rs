@@ -363,8 +363,8 @@ impl Renderer {
 
     /// Records only the trees, over the colour and depth already in `targets` (which the host
     /// has drawn or cleared: depth uses reversed Z, so clear it to 0; the stencil is cleared
-    /// here). For hosts that draw
-    /// their own terrain and sky, and for measuring the trees alone. Returns the trees drawn.
+    /// here). For hosts that draw their own terrain and sky, and for measuring the trees
+    /// alone. Returns the trees drawn.
     pub fn render_forest(
         &mut self,
         queue: &wgpu::Queue,

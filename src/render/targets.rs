@@ -5,7 +5,7 @@ use crate::budget::{PassProbe, ProbedPass};
 
 /// Depth format the renderer expects of the host's depth target (reversed Z: clear to 0). Its
 /// stencil marks the pixels the distant billboards cover, per species, for their deferred
-/// light (`forest_shade`); a device needs [`wgpu::Features::DEPTH32FLOAT_STENCIL8`] for it.
+/// light (`forest_light`); a device needs [`wgpu::Features::DEPTH32FLOAT_STENCIL8`] for it.
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32FloatStencil8;
 
 /// The frame's depth and stencil: a [`DEPTH_FORMAT`] texture and two views of it, one for
