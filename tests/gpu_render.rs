@@ -557,3 +557,44 @@ fn a_recording_starts_with_the_whole_forest_of_its_first_view() {
     assert!(mean < 0.25, "frame 0 differs from the settled frame 3 by {mean:.3} levels on average");
     assert_eq!(report.frames[0].trees_drawn, report.frames[3].trees_drawn, "trees drawn in frames 0 and 3");
 }
+
+#[test]
+fn the_first_frame_draws_each_forest_pipeline_once_where_no_pixel_shows_it() {
+    // llvmpipe compiles a pipeline's shaders at its first draw: the first frame draws a tree
+    // behind the camera with each pipeline the forest may use, so that none is compiled in
+    // mid-flight. The demo draws hybrid trees near (a pipeline for trees with no crossfade and
+    // one fading out), iterative ones between (the mid mode) and billboards far (their
+    // coverage, then their light): four forest pipelines and one light for each of its two
+    // species.
+    let scene = demo_scene();
+    let ctx = gpu();
+    let lightfields = lightfields(&scene);
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, &scene, &lightfields, COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, SIZE);
+    let input = scene.frame_input(30);
+    let mut frame = || {
+        renderer.stream_forest_now(&scene, &input);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        let stats = renderer.render(&ctx.queue, &mut encoder, &scene, &input, &target.targets(), None);
+        target.copy_to_readback(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+        (target.read_image(&ctx.device), stats)
+    };
+    let (first, first_stats) = frame();
+    let (second, second_stats) = frame();
+    let work = |stats: &sylva::render::FrameStats, pass: &str| stats.passes.iter().find(|(n, _)| *n == pass).map(|(_, w)| *w).unwrap();
+    let species = scene.species.len() as u64;
+    for (pass, per_species) in [("forest", 4), ("forest_light", 1)] {
+        let (a, b) = (work(&first_stats, pass), work(&second_stats, pass));
+        assert_eq!(a.draws, b.draws + per_species * species, "{pass}: the first frame's draws ({}) against the second's ({})", a.draws, b.draws);
+    }
+    assert_eq!(first_stats.trees_by_mode, second_stats.trees_by_mode, "the hidden tree is no tree drawn");
+    let (d, diff_image) = diff(&first, &second);
+    if d.iter().any(|&v| v > 0) {
+        let dir = out_dir();
+        first.save(dir.join("warm-up-first.png")).unwrap();
+        second.save(dir.join("warm-up-second.png")).unwrap();
+        diff_image.save(dir.join("warm-up-diff.png")).unwrap();
+        panic!("the first frame differs from the second, the same view: see {}", dir.display());
+    }
+}

@@ -64,6 +64,14 @@ impl TreeInstance {
             stand: [t.spacing_m as f32, t.ground_normal_z as f32],
         }
     }
+
+    /// A tree no pixel shows: a metre tall, a kilometre behind a camera looking along unit
+    /// `forward`, so that the clipper drops every triangle of its proxy. A pipeline's first
+    /// draw of it makes llvmpipe compile the pipeline's shaders for the state bound, as the
+    /// first real tree would (`ForestPass::warm_up`).
+    pub(super) fn behind(forward: glam::DVec3) -> Self {
+        TreeInstance { base: (-1000.0 * forward).as_vec3().to_array(), height: 1.0, yaw: [1.0, 0.0], stand: [-1.0, 1.0] }
+    }
 }
 
 const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 4] = wgpu::vertex_attr_array![5 => Float32x3, 6 => Float32, 7 => Float32x2, 8 => Float32x2];

@@ -48,9 +48,12 @@ pub(super) fn card_light_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout 
 /// The stencil mark of species `k`'s billboards: 1 + k (0 is no billboard; the scenario
 /// holds at most `MAX_SPECIES`, within the stencil's 8 bits).
 pub(super) fn stencil_mark(k: usize) -> u32 {
-    const _: () = assert!(crate::scenario::MAX_SPECIES < 255);
+    const _: () = assert!(crate::scenario::MAX_SPECIES < NO_MARK as usize);
     k as u32 + 1
 }
+
+/// A stencil value no species' mark takes.
+const NO_MARK: u32 = 255;
 
 /// A camera-relative view-projection, with how far each clip coordinate can move over a cube
 /// of unit half-side: the projection is linear, so over a cube each coordinate ranges over the
@@ -128,6 +131,7 @@ impl ForestPass {
         frame_bind_group: &wgpu::BindGroup,
         ids: &CardIds,
         cards: &[CardDraw<'_>],
+        warm: bool,
         probe: Option<PassProbe<'_>>,
     ) -> PassWork {
         let mut pass = crate::render::begin_scene_pass(encoder, "forest_light", targets, crate::render::DepthUse::default(), None, probe);
@@ -138,23 +142,43 @@ impl ForestPass {
             let Some([x, y, w, h]) = s.light_rect.pixels(targets.view_size()) else {
                 continue;
             };
-            let inputs = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("billboard light"),
-                layout: &self.card_light_layout,
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(targets.depth.depth_only()) },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&ids.view) },
-                    wgpu::BindGroupEntry { binding: 2, resource: list.buffer.as_entire_binding() },
-                ],
-            });
             pass.set_scissor_rect(origin.0 + x, origin.1 + y, w, h);
-            pass.set_bind_group(1, &inputs, &[]);
+            pass.set_bind_group(1, &self.light_inputs(device, targets, ids, list), &[]);
             s.bind(&mut pass);
             pass.set_stencil_reference(stencil_mark(k));
             pass.set_pipeline(&self.pipelines[&key]);
             pass.draw(0..3, 0..1);
         }
+        if warm {
+            // As `ForestPass::warm_up`: each light pipeline drawn once per species on one pixel
+            // whose stencil no species marks, so that none is compiled in mid-flight.
+            let lights = self.pipelines.iter().filter(|(key, _)| super::pipelines::card_proxy(key.0, key.1, false));
+            for (_, pipeline) in lights {
+                pass.set_scissor_rect(origin.0, origin.1, 1, 1);
+                pass.set_bind_group(1, &self.light_inputs(device, targets, ids, &self.hidden_tree), &[]);
+                pass.set_stencil_reference(NO_MARK);
+                pass.set_pipeline(pipeline);
+                for s in &self.species {
+                    if s.bind(&mut pass) {
+                        pass.draw(0..3, 0..1);
+                    }
+                }
+            }
+        }
         pass.finish()
+    }
+
+    /// The light's inputs (group 1) for the billboards of `list`.
+    fn light_inputs(&self, device: &wgpu::Device, targets: &crate::render::RenderTargets<'_>, ids: &CardIds, list: &InstanceList) -> wgpu::BindGroup {
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("billboard light"),
+            layout: &self.card_light_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(targets.depth.depth_only()) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&ids.view) },
+                wgpu::BindGroupEntry { binding: 2, resource: list.buffer.as_entire_binding() },
+            ],
+        })
     }
 }
 

@@ -153,6 +153,10 @@ pub struct ForestPass {
     impostor: ImpostorParams,
     /// The shaders pipelines are built from (on demand, when a mode is first drawn).
     shaders: Arc<ShaderSet>,
+    /// One tree no pixel shows (`TreeInstance::behind`), which `warm_up` draws.
+    hidden_tree: InstanceList,
+    /// Whether pipelines were built since the last frame: the next one warms them up.
+    unwarmed: bool,
 }
 
 impl ForestPass {
@@ -198,6 +202,8 @@ impl ForestPass {
             mode: scene.render.trees,
             impostor: scene.render.impostor,
             shaders,
+            hidden_tree: InstanceList::new(device, 1),
+            unwarmed: true,
         };
         pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.get(k))).collect();
         for s in scene.species.iter().skip(lightfields.len()) {
@@ -282,6 +288,10 @@ impl ForestPass {
         let mut far_lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
         let mut far_rects = vec![light::CoveredRect::EMPTY; self.species.len()];
         let projection = light::Projection::new(view_proj);
+        if self.unwarmed {
+            let (forward, _, _) = input.camera.basis();
+            self.hidden_tree.upload(device, queue, &[TreeInstance::behind(forward)]);
+        }
         let mut drawn = 0;
         for t in trees {
             let (centre, radius) = self.bounding_sphere(t, eye);
@@ -406,10 +416,43 @@ impl ForestPass {
             pass.set_pipeline(&self.depth_pipelines[&key]);
             s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
         }
+        let warm = self.unwarmed;
+        if warm {
+            self.warm_up(&mut pass);
+        }
         let forest_work = pass.finish();
 
-        let light_work = self.record_light(device, encoder, targets, frame_bind_group, ids, &cards, light_probe);
+        let light_work = self.record_light(device, encoder, targets, frame_bind_group, ids, &cards, warm, light_probe);
+        self.unwarmed = false;
         ([forest_work, light_work], by_mode)
+    }
+
+    /// Draws the tree behind the camera (`TreeInstance::behind`) with each of the forest
+    /// pass's pipelines in use, for each species, after they are built. llvmpipe compiles a
+    /// pipeline's shaders for the state they are drawn with at their first draw, 10–20 ms a
+    /// pipeline on the testbed: a mode first drawn in mid-flight would pay it in that frame
+    /// (the demo's first tree near enough for the mid mode, at frame 499, cost 15 ms more).
+    /// The clipper drops every triangle, so no pixel changes. The billboards' light is warmed
+    /// up in `record_light`.
+    fn warm_up(&self, pass: &mut ProbedPass<'_>) {
+        for s in &self.species {
+            if !s.bind(pass) {
+                continue;
+            }
+            for (key, pipeline) in &self.pipelines {
+                // A card's colour pipeline is its light; geometry draws only in its own mode
+                // (a species without a light field is not drawn).
+                if pipelines::card_proxy(key.0, key.1, false) || (key.0 == TreeMode::Geometry) != (self.mode == TreeMode::Geometry) {
+                    continue;
+                }
+                pass.set_pipeline(pipeline);
+                s.draw_list(pass, &self.hidden_tree, if key.0 == TreeMode::Geometry { Proxy::Mesh } else { Proxy::Cube });
+            }
+            for pipeline in self.depth_pipelines.values() {
+                pass.set_pipeline(pipeline);
+                s.draw_list(pass, &self.hidden_tree, Proxy::Card(&self.card_indices));
+            }
+        }
     }
 
     /// Uploads the trees (of `trees`) that cast into shadow cascade `cascade`'s map while it

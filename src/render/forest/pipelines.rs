@@ -69,6 +69,7 @@ impl ForestPass {
             wanted.push((TreeMode::Geometry, Role::All));
         }
         for key in wanted {
+            self.unwarmed |= !self.pipelines.contains_key(&key) || (card_proxy(key.0, key.1, false) && !self.depth_pipelines.contains_key(&key));
             if !self.pipelines.contains_key(&key) {
                 let pipeline = self.pipeline(device, key.0, key.1, Variant::Colour);
                 self.pipelines.insert(key, pipeline);
