@@ -73,12 +73,8 @@ fn eye_view_weights(inst: InstanceIn, sphere: vec4<f32>) -> ViewWeights {
     return view_weights(species.counts.x, unrotate_yaw(-sphere.xyz, inst.yaw) / sphere.w);
 }
 
-// The proxy vertex at camera-relative `rel` of the instance with bounding sphere `sphere`.
-fn proxy_vertex(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>) -> ProxyOut {
-    return proxy_vertex_seeing(inst, sphere, rel, eye_view_weights(inst, sphere), sun_view_weights(inst.yaw));
-}
-
-// The same, with the views around the eye and the sun already found.
+// The proxy vertex at camera-relative `rel` of the instance with bounding sphere `sphere`,
+// whose views around the eye and the sun are `eye` and `sun`.
 fn proxy_vertex_seeing(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>, eye: ViewWeights, sun: ViewWeights) -> ProxyOut {
     var out: ProxyOut;
     out.position = frame.view_proj * vec4<f32>(rel, 1.0);
@@ -96,18 +92,21 @@ fn proxy_vertex_seeing(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>, eye:
 }
 
 // The proxy of a near impostor, vertex k of 36. Seen from at least PROXY_CARD_DISTANCE radii
-// away, a square facing the eye through the sphere's centre that holds its silhouette (half
-// side r·d/√(d² − r²), 1.15 r at most), on vertices 0..6, the rest degenerate: it covers the
-// sphere's outline and 25–45 % fewer pixels than the cube's far faces, and every pixel of the
-// hybrid runs whole (it writes its depth, so no early test spares it). Nearer, where the eye
-// may be inside, the cube's far faces.
+// away, a card facing the eye through the sphere's centre, on vertices 0..6, the rest
+// degenerate: it holds every point the reconstruction can find (`silhouette_bounds`), within
+// the square that holds the sphere's outline (half side r·d/√(d² − r²), 1.15 r at most). Every
+// pixel of the hybrid runs whole (it writes its depth, so no early test spares it), so each
+// pixel the card leaves out is one reconstruction fewer. Nearer, where the eye may be inside,
+// the cube's far faces.
 const PROXY_CARD_DISTANCE: f32 = 2.0;
 @vertex
 fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     let sphere = instance_sphere(inst);
+    let eye = eye_view_weights(inst, sphere);
+    let sun = sun_view_weights(inst.yaw);
     let d = length(sphere.xyz);
     if (d < PROXY_CARD_DISTANCE * sphere.w) {
-        return proxy_vertex(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw));
+        return proxy_vertex_seeing(inst, sphere, sphere.xyz + rotate_yaw(cube_corner(k) * sphere.w, inst.yaw), eye, sun);
     }
     let forward = sphere.xyz / d;
     var right = cross(forward, vec3<f32>(0.0, 0.0, 1.0));
@@ -116,12 +115,56 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
     }
     right = normalize(right);
     let up = cross(right, forward);
-    let half_side = sphere.w * d / sqrt(d * d - sphere.w * sphere.w);
+    let half_side = d / sqrt(d * d - sphere.w * sphere.w);
+    let bounds = silhouette_bounds(inst, sphere, eye, right, up, forward);
+    let lo = clamp(bounds.xz, vec2<f32>(-half_side), vec2<f32>(half_side));
+    let hi = max(clamp(bounds.yw, vec2<f32>(-half_side), vec2<f32>(half_side)), lo);
     // Clockwise as the eye sees it: the pipeline keeps the faces turned away, as the cube's
     // far faces are.
-    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(1.0, -1.0), vec2(-1.0, -1.0), vec2(-1.0, 1.0), vec2(1.0, 1.0));
-    let c = corners[min(k, 5u)] * select(0.0, half_side, k < 6u);
-    return proxy_vertex(inst, sphere, sphere.xyz + c.x * right + c.y * up);
+    var corners = array<vec2<f32>, 6>(vec2(0.0, 0.0), vec2(1.0, 1.0), vec2(1.0, 0.0), vec2(0.0, 0.0), vec2(0.0, 1.0), vec2(1.0, 1.0));
+    let c = select(vec2<f32>(0.0), mix(lo, hi, corners[min(k, 5u)]), k < 6u) * sphere.w;
+    return proxy_vertex_seeing(inst, sphere, sphere.xyz + c.x * right + c.y * up, eye, sun);
+}
+
+// Where, on the plane through the sphere's centre facing the eye (axes `right`, `up`; in
+// radii), the eye sees every point the reconstruction of this tree can find: x..y along right,
+// z..w along up. A point found is one where some view `eye` weighs sees the tree at the
+// tree's mip level or the next (the iterative methods blend the views there; ray casting stops
+// where one of them does; the billboard reads the nearest), so it lies in that view's
+// silhouette extent at one of the two levels (`lf_extents`: a sample outside it mixes only
+// texels below every coverage cut) extruded through the sphere along the view's axis: a box
+// of the view's frame. The bounds are those of the perspective images of the three boxes'
+// corners from the eye, at d radii along -`forward`: a point p of the box lands at
+// s·(p·right, p·up), s = d / (d + p·forward), with d ≥ PROXY_CARD_DISTANCE > √3, so every
+// corner lies before the eye.
+fn silhouette_bounds(inst: InstanceIn, sphere: vec4<f32>, eye: ViewWeights, right: vec3<f32>, up: vec3<f32>, forward: vec3<f32>) -> vec4<f32> {
+    let d = length(sphere.xyz) / sphere.w;
+    let levels = countTrailingZeros(species.counts.w) + 1u;
+    let fine = min(u32(mip_level(sphere.xyz, sphere.w)), levels - 1u);
+    var lo = vec2<f32>(1e9);
+    var hi = vec2<f32>(-1e9);
+    for (var i = 0u; i < 3u; i++) {
+        let v = eye.views[i];
+        let a = lf_extents[v * levels + fine];
+        let b = lf_extents[v * levels + min(fine + 1u, levels - 1u)];
+        let x = vec2<f32>(min(a.x, b.x), max(a.y, b.y));
+        let y = vec2<f32>(min(a.z, b.z), max(a.w, b.w));
+        // A view weighed 0 finds nothing; nor does one whose two levels hold no tree.
+        if (eye.weights[i] <= 0.0 || x.x > x.y) {
+            continue;
+        }
+        let f = lf_views[v];
+        for (var corner = 0u; corner < 8u; corner++) {
+            let local = select(x.x, x.y, (corner & 1u) != 0u) * f.right.xyz
+                + select(y.x, y.y, (corner & 2u) != 0u) * f.up.xyz
+                + select(-1.0, 1.0, (corner & 4u) != 0u) * f.back.xyz;
+            let p = rotate_yaw(local, inst.yaw);
+            let seen = vec2<f32>(dot(p, right), dot(p, up)) * (d / (d + dot(p, forward)));
+            lo = min(lo, seen);
+            hi = max(hi, seen);
+        }
+    }
+    return vec4<f32>(lo.x, hi.x, lo.y, hi.y);
 }
 
 struct ImpostorOut {
