@@ -312,8 +312,9 @@ fn light_point(albedo: vec3<f32>, occlusion: f32, rel: vec3<f32>, path: f32, rad
     return vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
 }
 
-@fragment
-fn fs_main(in: ProxyOut) -> ImpostorOut {
+// The tree's lit colour at pixel `in`, and where the ray meets it; discards where the pixel
+// is not the tree's or the crossfade gives it to another mode.
+fn shade_pixel(in: ProxyOut) -> Shaded {
     if (crossfade_discards(in) || faded_out(in.position.xy, length(in.centre))) {
         discard;
     }
@@ -324,9 +325,28 @@ fn fs_main(in: ProxyOut) -> ImpostorOut {
     }
     // The billboard mode is shaded as the distant billboards are, so that past the crossfade
     // band the far mode is exactly the billboard mode.
-    let shaded = shade(in, h, MODE == 1u);
+    return shade(in, h, MODE == 1u);
+}
+
+// A near tree writes the depth of the point its ray met, so that it meets its neighbours and
+// the ground where its crown does.
+@fragment
+fn fs_main(in: ProxyOut) -> ImpostorOut {
+    let shaded = shade_pixel(in);
     var out: ImpostorOut;
     out.colour = shaded.colour;
     out.depth = clamp(shaded.clip.z / shaded.clip.w, 0.0, 1.0);
     return out;
+}
+
+// A tree of the mid mode keeps its proxy card's depth, the plane through its centre facing
+// the eye, as a distant billboard keeps its card's: a shader that writes no depth lets
+// llvmpipe test depth before it runs and skip a group of pixels that nearer trees or the
+// ground hide whole, where one that writes its depth reconstructs every pixel of every card
+// (a dense stand seen from 300 m draws some 2,000 mid trees, stacked one behind another). The
+// trees are drawn nearest first. A mid tree is 24-64 px tall: its crown meets its neighbours'
+// along the planes between them, which at that size the eye does not tell apart.
+@fragment
+fn fs_early(in: ProxyOut) -> @location(0) vec4<f32> {
+    return shade_pixel(in).colour;
 }

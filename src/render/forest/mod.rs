@@ -283,8 +283,9 @@ impl ForestPass {
         let lod_on = self.pipelines.contains_key(&(self.impostor.far_mode, Role::Far)) && self.impostor.far_mode != self.mode;
         let mid_on = lod_on && switch.has_mid() && pipelines::wanted_mid(self.mode, &self.impostor);
         let mut near_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
-        let mut mid_lists: Vec<Vec<TreeInstance>> = vec![Vec::new(); self.species.len()];
-        // With their distances: the far mode keeps early depth testing, so it draws front to back.
+        // With their distances: the mid and far modes keep early depth testing, so they draw
+        // front to back.
+        let mut mid_lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
         let mut far_lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
         let mut far_rects = vec![light::CoveredRect::EMPTY; self.species.len()];
         let projection = light::Projection::new(view_proj);
@@ -321,17 +322,17 @@ impl ForestPass {
                 near_lists[t.species].push(instance);
             }
             if mid_on && distance > FADE_FROM * mid_m && distance < switch_m {
-                mid_lists[t.species].push(instance);
+                mid_lists[t.species].push((distance, instance));
             }
             if distance > FADE_FROM * switch_m {
                 far_lists[t.species].push((distance, instance));
                 far_rects[t.species].add_sphere(&projection, centre, radius);
             }
         }
-        for ((((s, near), mid), far), rect) in self.species.iter_mut().zip(&near_lists).zip(&mid_lists).zip(&mut far_lists).zip(far_rects) {
+        for ((((s, near), mid), far), rect) in self.species.iter_mut().zip(&near_lists).zip(&mut mid_lists).zip(&mut far_lists).zip(far_rects) {
             s.light_rect = rect;
             s.near.upload(device, queue, near);
-            s.mid.upload(device, queue, mid);
+            s.mid.upload_sorted(device, queue, mid);
             s.far.upload_sorted(device, queue, far);
             s.crossfade = lod_on && s.lightfield.is_some();
             s.mid_drawn = mid_on && s.crossfade;

@@ -120,17 +120,7 @@ impl ForestPass {
         } else {
             vec![Some(instance_layout())]
         };
-        let (vs, fs) = match (geometry, shadow) {
-            (true, false) => ("vs_scene", "fs_scene"),
-            (true, true) => ("vs_scene", "fs_shadow_mesh"),
-            (false, false) => match (card, variant) {
-                (true, Variant::CardDepth) => ("vs_card_depth", "fs_card_depth"),
-                (true, _) => ("vs_card_light", "fs_card_light"),
-                (false, _) => ("vs_main", "fs_main"),
-            },
-            // Impostors cast as billboards (see `caster_mode`).
-            (false, true) => ("vs_shadow_card", "fs_shadow_card"),
-        };
+        let (vs, fs) = entry_points(mode, role, variant);
         // The forest pass has two colour targets: the frame's, which the cards' coverage pass
         // leaves unwritten, and the billboards' ids, which only that pass writes. Their light
         // has the frame's alone.
@@ -218,4 +208,60 @@ pub(super) fn caster_mode(mode: TreeMode) -> TreeMode {
 /// camera; billboards in the shadow map face the sun.
 pub(super) fn card_proxy(mode: TreeMode, role: Role, shadow: bool) -> bool {
     mode == TreeMode::Billboard && (role == Role::Far || shadow)
+}
+
+/// The vertex and fragment entry points of the pipeline drawing `mode` in `role` for
+/// `variant`. Only the main mode's trees write their depth (`fs_main` in impostor.wgsl); the
+/// mid mode's (`fs_early`) and the billboards' cards keep the early depth test.
+fn entry_points(mode: TreeMode, role: Role, variant: Variant) -> (&'static str, &'static str) {
+    let shadow = variant == Variant::Shadow;
+    match (mode == TreeMode::Geometry, shadow) {
+        (true, false) => ("vs_scene", "fs_scene"),
+        (true, true) => ("vs_scene", "fs_shadow_mesh"),
+        (false, false) => match (card_proxy(mode, role, shadow), variant) {
+            (true, Variant::CardDepth) => ("vs_card_depth", "fs_card_depth"),
+            (true, _) => ("vs_card_light", "fs_card_light"),
+            (false, _) if role == Role::Mid => ("vs_main", "fs_early"),
+            (false, _) => ("vs_main", "fs_main"),
+        },
+        // Impostors cast as billboards (see `caster_mode`).
+        (false, true) => ("vs_shadow_card", "fs_shadow_card"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whether entry point `name` of `module` writes the fragment's depth.
+    fn writes_depth(module: &naga::Module, name: &str) -> bool {
+        let entry = module.entry_points.iter().find(|e| e.name == name).unwrap_or_else(|| panic!("no entry point {name}"));
+        let Some(result) = &entry.function.result else {
+            return false;
+        };
+        let depth = |b: &Option<naga::Binding>| matches!(b, Some(naga::Binding::BuiltIn(naga::BuiltIn::FragDepth)));
+        match &module.types[result.ty].inner {
+            naga::TypeInner::Struct { members, .. } => members.iter().any(|m| depth(&m.binding)),
+            _ => depth(&result.binding),
+        }
+    }
+
+    #[test]
+    fn only_the_main_modes_trees_write_their_depth() {
+        // A pipeline that writes its depth has llvmpipe test depth after its shader, so every
+        // pixel of every proxy runs whole; the mid trees of a dense stand seen from 300 m
+        // cost two thirds of its forest pass so.
+        let source = crate::render::shaders::source("impostor");
+        let module = naga::front::wgsl::parse_str(&source).unwrap();
+        for mode in [TreeMode::Billboard, TreeMode::Iterative, TreeMode::Raycast, TreeMode::Hybrid] {
+            for (role, depth) in [(Role::All, true), (Role::Near, true), (Role::Mid, false)] {
+                let (_, fs) = entry_points(mode, role, Variant::Colour);
+                assert_eq!(writes_depth(&module, fs), depth, "{mode:?} in {role:?}: {fs}");
+            }
+        }
+        for variant in [Variant::Colour, Variant::CardDepth] {
+            let (_, fs) = entry_points(TreeMode::Billboard, Role::Far, variant);
+            assert!(!writes_depth(&module, fs), "the far billboards' {variant:?}: {fs}");
+        }
+    }
 }
