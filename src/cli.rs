@@ -216,8 +216,8 @@ pub enum BenchAction {
         /// Robust coefficient of variation of the calibration above which times are not judged.
         #[arg(long, default_value = "5%", value_parser = parse_percent)]
         max_calibration_cv: f64,
-        /// Change of the calibration between the runs above which times are not judged, e.g. 25%.
-        #[arg(long, default_value = "25%", value_parser = parse_percent)]
+        /// Change of the calibration between the runs above which times are not judged, e.g. 10%.
+        #[arg(long, default_value = "10%", value_parser = parse_percent)]
         max_calibration_shift: f64,
         /// Output folder [default: the new run's folder].
         #[arg(long)]

@@ -11,9 +11,11 @@
 //!   the bootstrap interval lies wholly above zero; faster symmetrically (in log ratio). A
 //!   median beyond the threshold whose interval reaches zero, or a calibration too noisy to
 //!   trust, is "inconclusive". So is a calibration that moved between the runs by more than
-//!   [`CompareOptions::max_calibration_shift`]: under a sustained load the calibration slows
-//!   somewhat more than short passes do (measured: 1.95× against 1.6–1.9× with two busy
-//!   threads on two cores), so a large shift over-corrects, and the gate does not guess.
+//!   [`CompareOptions::max_calibration_shift`]: a machine whose load changed does not slow
+//!   the calibration and the passes alike. Two busy threads on two cores slowed the
+//!   calibration more (1.95× against the passes' 1.6–1.9×); a host busy with other guests
+//!   slowed it less (a calibration +13.9 % with every pass of an unchanged build +13 to +31 %
+//!   in calibration units, its counters identical). Past the shift, the gate does not guess.
 //! - Another machine (adapter, driver, CPU, cores, `LP_NUM_THREADS`) makes the time verdicts
 //!   advisory; another adapter or driver makes the counters advisory too. Another size or tree
 //!   mode is a change of workload: it is named, and judged like any other change.
@@ -45,7 +47,8 @@ pub struct CompareOptions {
     /// are judged.
     pub max_calibration_cv: f64,
     /// Largest change of the calibration's median between the runs at which times are judged
-    /// (0.25: the new run's calibration within 1/1.25 and 1.25 times the baseline's).
+    /// (0.10: the new run's calibration within 1/1.1 and 1.1 times the baseline's; the same
+    /// machine, quiet, measured 12.2–13.3 ms over a day against the baseline's 12.35).
     pub max_calibration_shift: f64,
     /// Confidence of the bootstrap interval.
     pub confidence: f64,
@@ -55,7 +58,7 @@ pub struct CompareOptions {
 
 impl Default for CompareOptions {
     fn default() -> Self {
-        CompareOptions { threshold: 0.15, max_calibration_cv: 0.05, max_calibration_shift: 0.25, confidence: 0.95, resamples: 2000 }
+        CompareOptions { threshold: 0.15, max_calibration_cv: 0.05, max_calibration_shift: 0.10, confidence: 0.95, resamples: 2000 }
     }
 }
 

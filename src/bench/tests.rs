@@ -140,13 +140,15 @@ fn a_noisy_calibration_gives_inconclusive_never_slower() {
         assert_eq!(c.outcome, Outcome::Inconclusive);
         assert_eq!(c.outcome.exit_code(), INCONCLUSIVE_EXIT);
     }
-    // A calibration that moved by more than 25 % between the runs (a sustained load).
+    // A calibration that moved by more than 10 % between the runs (a sustained load).
     let mut loaded = run(2, 0.2, 1.0, 1.0, 0.01);
     loaded.calibration.median_ms = 14.0 * 1.9;
     let c = compare(&loaded, &base, &opts).unwrap();
     assert!(c.calibration.too_noisy && c.outcome == Outcome::Inconclusive, "{}", c.text());
     assert!(c.text().contains("the machine changed between the runs"), "{}", c.text());
-    loaded.calibration.median_ms = 14.0 * 1.2;
+    loaded.calibration.median_ms = 14.0 * 1.12;
+    assert_eq!(compare(&loaded, &base, &opts).unwrap().outcome, Outcome::Inconclusive, "a host busier by 12 %");
+    loaded.calibration.median_ms = 14.0 * 1.05;
     assert_eq!(compare(&loaded, &base, &opts).unwrap().outcome, Outcome::Pass);
     // Times beyond the threshold that the interval cannot separate from zero: very noisy
     // frames (±150 %) around a 20 % slowdown.
