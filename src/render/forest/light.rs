@@ -122,7 +122,8 @@ pub(super) type CardDraw<'a> = (usize, &'a InstanceList, (TreeMode, Role));
 impl ForestPass {
     /// Records `forest_light`: for each species of `cards`, one full-screen triangle, its
     /// stencil test `Equal` to the species' mark and scissored to its billboards' rectangle,
-    /// that lights the pixels its cards kept (the ids in `ids`, the depth of `targets`).
+    /// that lights the pixels its cards kept (the ids in `ids`, the depth of `targets`); while
+    /// the pipelines are unwarmed, each light pipeline once more on a pixel it leaves alone.
     pub(super) fn record_light(
         &self,
         device: &wgpu::Device,
@@ -131,7 +132,6 @@ impl ForestPass {
         frame_bind_group: &wgpu::BindGroup,
         ids: &CardIds,
         cards: &[CardDraw<'_>],
-        warm: bool,
         probe: Option<PassProbe<'_>>,
     ) -> PassWork {
         let mut pass = crate::render::begin_scene_pass(encoder, "forest_light", targets, crate::render::DepthUse::default(), None, probe);
@@ -149,7 +149,7 @@ impl ForestPass {
             pass.set_pipeline(&self.pipelines[&key]);
             pass.draw(0..3, 0..1);
         }
-        if warm {
+        if self.unwarmed {
             // As `ForestPass::warm_up`: each light pipeline drawn once per species on one pixel
             // whose stencil no species marks, so that none is compiled in mid-flight.
             let lights = self.pipelines.iter().filter(|(key, _)| super::pipelines::card_proxy(key.0, key.1, false));

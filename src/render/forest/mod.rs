@@ -323,13 +323,12 @@ impl ForestPass {
             pass.set_pipeline(&self.depth_pipelines[&key]);
             s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
         }
-        let warm = self.unwarmed;
-        if warm {
+        if self.unwarmed {
             self.warm_up(&mut pass);
         }
         let forest_work = pass.finish();
 
-        let light_work = self.record_light(device, encoder, targets, frame_bind_group, ids, &cards, warm, light_probe);
+        let light_work = self.record_light(device, encoder, targets, frame_bind_group, ids, &cards, light_probe);
         self.unwarmed = false;
         ([forest_work, light_work], by_mode)
     }
