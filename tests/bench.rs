@@ -164,16 +164,26 @@ fn a_denser_forest_is_a_regression_of_the_forest_named_by_its_counters_and_the_r
     assert!(verdict(&cmp, "forest") == "slower" || noisy && verdict(&cmp, "forest") == "inconclusive", "{out}");
     assert!(out.contains("REGRESSION") && out.contains("forest: instances"), "{out}");
 
+    // The reverse: every counter that changed shows less work, and the forest is faster. The
+    // passes the density leaves alone are timed across two separate runs, so on a busy host
+    // their times may move past the threshold (measured: terrain +15.0 % once); such a time
+    // row is the only thing that may fail the comparison, never a counter.
     let (code, back, out) = compare(baseline(), &dense, &tmp("sparse"));
-    assert!(code == 0 || code == 5, "less work is no regression: {out}");
     assert!(back["counter_changes"].as_array().unwrap().iter().all(|c| c["verdict"] == "faster"), "{out}");
     let noisy = back["calibration"]["too_noisy"] == true;
     assert!(verdict(&back, "forest") == "faster" || noisy, "{out}");
+    if code == 4 {
+        let slower: Vec<&str> = back["rows"].as_array().unwrap().iter().filter(|r| r["verdict"] == "slower").map(|r| r["name"].as_str().unwrap()).collect();
+        assert!(!slower.is_empty() && slower.iter().all(|p| *p != "forest" && *p != "frame"), "less work fails only on an untouched pass's time: {out}");
+    } else {
+        assert!(code == 0 || code == 5, "{out}");
+    }
 }
 
-/// The rerun with its forest pass (and so its frame) slowed by `factor`, as bench.json.
-fn slowed_rerun(factor: f64, name: &str) -> PathBuf {
-    let mut report = json(rerun());
+/// The baseline run with its forest pass (and so its frame) slowed by `factor`, as
+/// bench.json: real frames, with no other run's timing noise between the two.
+fn slowed_copy(factor: f64, name: &str) -> PathBuf {
+    let mut report = json(baseline());
     for f in report["frames"].as_array_mut().unwrap() {
         let forest = f["normalised"]["forest"].as_f64().unwrap();
         let added = forest * (factor - 1.0);
@@ -187,8 +197,8 @@ fn slowed_rerun(factor: f64, name: &str) -> PathBuf {
 }
 
 #[test]
-fn an_injected_forest_slowdown_in_a_real_rerun_is_caught_above_the_threshold_only() {
-    let (code, cmp, out) = compare(&slowed_rerun(1.25, "slow25"), baseline(), &tmp("slow25"));
+fn an_injected_forest_slowdown_in_a_real_run_is_caught_above_the_threshold_only() {
+    let (code, cmp, out) = compare(&slowed_copy(1.25, "slow25"), baseline(), &tmp("slow25"));
     if cmp["calibration"]["too_noisy"] == true {
         assert_eq!(verdict(&cmp, "forest"), "inconclusive", "{out}");
         return;
@@ -196,7 +206,7 @@ fn an_injected_forest_slowdown_in_a_real_rerun_is_caught_above_the_threshold_onl
     assert_eq!(code, 4, "{out}");
     assert_eq!(verdict(&cmp, "forest"), "slower", "{out}");
     assert_eq!(verdict(&cmp, "terrain"), "same", "{out}");
-    let (code, cmp, out) = compare(&slowed_rerun(1.05, "slow5"), baseline(), &tmp("slow5"));
+    let (code, cmp, out) = compare(&slowed_copy(1.05, "slow5"), baseline(), &tmp("slow5"));
     assert_eq!(verdict(&cmp, "forest"), "same", "{out}");
     assert_eq!(code, 0, "{out}");
 }
