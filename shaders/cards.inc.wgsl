@@ -21,13 +21,10 @@ struct CardCorner {
 fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32) -> CardCorner {
     let lod = mip_level(sphere.xyz, sphere.w);
     let f = lf_views[v];
-    let levels = countTrailingZeros(species.counts.w) + 1u;
-    let fine = min(u32(lod), levels - 1u);
-    let a = lf_extents[v * levels + fine];
-    let b = lf_extents[v * levels + min(fine + 1u, levels - 1u)];
-    let lo = min(a.xz, b.xz);
+    let e = extent_over_levels(v, lod);
+    let lo = e.xz;
     // Both empty: a card of no area (lo > hi would span the square reversed).
-    let hi = max(max(a.yw, b.yw), lo);
+    let hi = max(e.yw, lo);
     var corners = array<vec2<f32>, 4>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
     let c = mix(lo, hi, corners[k % 4u]);
     let local = c.x * f.right.xyz + c.y * f.up.xyz;

@@ -139,16 +139,14 @@ fn vs_main(@builtin(vertex_index) k: u32, inst: InstanceIn) -> ProxyOut {
 // corner lies before the eye.
 fn silhouette_bounds(inst: InstanceIn, sphere: vec4<f32>, eye: ViewWeights, right: vec3<f32>, up: vec3<f32>, forward: vec3<f32>) -> vec4<f32> {
     let d = length(sphere.xyz) / sphere.w;
-    let levels = countTrailingZeros(species.counts.w) + 1u;
-    let fine = min(u32(mip_level(sphere.xyz, sphere.w)), levels - 1u);
+    let lod = mip_level(sphere.xyz, sphere.w);
     var lo = vec2<f32>(1e9);
     var hi = vec2<f32>(-1e9);
     for (var i = 0u; i < 3u; i++) {
         let v = eye.views[i];
-        let a = lf_extents[v * levels + fine];
-        let b = lf_extents[v * levels + min(fine + 1u, levels - 1u)];
-        let x = vec2<f32>(min(a.x, b.x), max(a.y, b.y));
-        let y = vec2<f32>(min(a.z, b.z), max(a.w, b.w));
+        let e = extent_over_levels(v, lod);
+        let x = e.xy;
+        let y = e.zw;
         // A view weighed 0 finds nothing; nor does one whose two levels hold no tree.
         if (eye.weights[i] <= 0.0 || x.x > x.y) {
             continue;

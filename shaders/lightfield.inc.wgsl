@@ -18,6 +18,16 @@ struct ViewFrame {
 // (`silhouette_extent` in src/lightfield/textures.rs).
 @group(2) @binding(4) var<storage, read> lf_extents: array<vec4<f32>>;
 
+// The extent of view `v` (as `lf_extents`) over the mip level of a tree at level `lod` and
+// the next: a tree read at either lies inside it. Empty (x > y) when both are.
+fn extent_over_levels(v: u32, lod: f32) -> vec4<f32> {
+    let levels = countTrailingZeros(species.counts.w) + 1u;
+    let fine = min(u32(lod), levels - 1u);
+    let a = lf_extents[v * levels + fine];
+    let b = lf_extents[v * levels + min(fine + 1u, levels - 1u)];
+    return vec4<f32>(min(a.x, b.x), max(a.y, b.y), min(a.z, b.z), max(a.w, b.w));
+}
+
 // Keep in sync with `SpeciesUniforms` in src/render/forest.rs.
 struct Species {
     // xyz: bounding sphere centre in model units (tree height 1); w: its radius.

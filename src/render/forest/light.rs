@@ -152,11 +152,11 @@ impl ForestPass {
         if self.unwarmed {
             // As `ForestPass::warm_up`: each light pipeline drawn once per species on one pixel
             // whose stencil no species marks, so that none is compiled in mid-flight.
+            pass.set_scissor_rect(origin.0, origin.1, 1, 1);
+            pass.set_bind_group(1, &self.light_inputs(device, targets, ids, &self.hidden_tree), &[]);
+            pass.set_stencil_reference(NO_MARK);
             let lights = self.pipelines.iter().filter(|(key, _)| super::pipelines::card_proxy(key.0, key.1, false));
             for (_, pipeline) in lights {
-                pass.set_scissor_rect(origin.0, origin.1, 1, 1);
-                pass.set_bind_group(1, &self.light_inputs(device, targets, ids, &self.hidden_tree), &[]);
-                pass.set_stencil_reference(NO_MARK);
                 pass.set_pipeline(pipeline);
                 for s in &self.species {
                     if s.bind(&mut pass) {
