@@ -142,9 +142,10 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 }
 
 // The forest on the ground at `in` (albedo `albedo`, normal n, shadow maps `map` as
-// `map_visibility` gives them): L = (1 - w·C)·L_floor + w·C·L_crowns, with C = 1 - T_v the
-// crowns' share of the view and w the canopy's weight across the trees' fade band (0 where
-// the impostors stand, 1 beyond them).
+// `map_visibility` gives them): L = (1 - k)·L_floor + k·L_crowns, with C = 1 - T_v the
+// crowns' share of the view, w the canopy's weight across the trees' fade band (0 where
+// the impostors stand, 1 beyond them) and k = w·C / (1 - (1 - w)·C) the crowns' share of what
+// the impostors leave (k = w·C beyond the band).
 // - The forest floor, wherever the scatter puts trees (under the impostors too): the shadow
 //   maps where they hold it; beyond them, lit where the sun's ray misses the crowns (T_l),
 //   wholly in the hot spot, where the eye looks down the sun's own gaps; it sees the sky
@@ -188,7 +189,13 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>)
     let spacing = inverseSqrt(max(dot(d, canopy.inv_height2), 1e-8));
     let stats = stand_statistics(tau_v, tau_l, correlation);
     let crowns = lit_crown(crown_albedo, dot(share, canopy.occlusion), own * hot_spot, n.z, stats.y * height, spacing, stats.x);
-    return mix(floor, crowns, w * (1.0 - t_v));
+    // The ground is seen only where no impostor stands: in the band, the impostors still cover
+    // (1 - w)·C of the view (their dithered fade keeps a share 1 - w of each tree), so the
+    // crowns' share of the rest is w·C / (1 - (1 - w)·C). With w·C alone, pixels a faded tree
+    // left showed the floor where its neighbours' crowns would be, and a dense stand's mean
+    // dipped by up to 15 % across the band.
+    let c = 1.0 - t_v;
+    return mix(floor, crowns, w * c / max(1.0 - (1.0 - w) * c, 1e-4));
 }
 
 @fragment

@@ -95,8 +95,25 @@ fn linear_to_srgb(c: f32) -> u8 {
     (s * 255.0).round() as u8
 }
 
-/// The next mip level of one view: colour averaged premultiplied in linear light, depth and
-/// δ averaged over covered texels only (uncovered stays at depth 1, the far side).
+/// Level 0 of one view as the shaders read every level: colour premultiplied by its coverage
+/// (sRGB-encoded linear c·a). The bake stores straight colour; the shaders blend views and
+/// filter texels premultiplied and divide by the blended coverage (`shade`, `fs_card_light`),
+/// which is right only for premultiplied texels: straight colour at a texel of coverage a
+/// came out 1/a too bright, which at the coarse levels that distant trees read made a stand
+/// seen from afar up to four times brighter than from near.
+fn premultiplied(color: &[u8], lut: &[f32; 256]) -> Vec<u8> {
+    color
+        .chunks_exact(4)
+        .flat_map(|t| {
+            let a = f32::from(t[3]) / 255.0;
+            [linear_to_srgb(lut[t[0] as usize] * a), linear_to_srgb(lut[t[1] as usize] * a), linear_to_srgb(lut[t[2] as usize] * a), t[3]]
+        })
+        .collect()
+}
+
+/// The next mip level of one view (`premultiplied` colour in, and out): colour and coverage
+/// averaged in linear light, depth and δ averaged over covered texels only (uncovered stays at
+/// depth 1, the far side).
 fn downsample(color: &[u8], data: &[u16], side: usize, lut: &[f32; 256]) -> (Vec<u8>, Vec<u16>) {
     let half_side = (side / 2).max(1);
     let mut c_out = Vec::with_capacity(half_side * half_side * 4);
@@ -110,17 +127,16 @@ fn downsample(color: &[u8], data: &[u16], side: usize, lut: &[f32; 256]) -> (Vec
                 let i = sy * side + sx;
                 let a = f32::from(color[4 * i + 3]) / 255.0;
                 for k in 0..3 {
-                    acc[k] += lut[color[4 * i + k] as usize] * a;
+                    acc[k] += lut[color[4 * i + k] as usize];
                 }
                 acc[3] += a;
                 depth += a * f16::from_bits(data[2 * i]).to_f32();
                 occ += a * f16::from_bits(data[2 * i + 1]).to_f32();
             }
-            let a = acc[3] / 4.0;
             for v in &acc[..3] {
-                c_out.push(if acc[3] > 0.0 { linear_to_srgb(v / acc[3]) } else { 0 });
+                c_out.push(linear_to_srgb(v / 4.0));
             }
-            c_out.push((a * 255.0).round() as u8);
+            c_out.push((acc[3] / 4.0 * 255.0).round() as u8);
             let (d, o) = if acc[3] > 0.0 { (depth / acc[3], occ / acc[3]) } else { (1.0, 1.0) };
             d_out.push(f16::from_f32(d).to_bits());
             d_out.push(f16::from_f32(o).to_bits());
@@ -203,7 +219,7 @@ impl LightFieldTextures {
         // Per view, then per mip level: where the level can read as tree.
         let mut extents: Vec<[f32; 4]> = Vec::with_capacity(views as usize * mip_levels as usize);
         for v in 0..views as usize {
-            let mut color = bake.color[v * texels * 4..(v + 1) * texels * 4].to_vec();
+            let mut color = premultiplied(&bake.color[v * texels * 4..(v + 1) * texels * 4], &lut);
             let mut data = bake.data[v * texels * 2..(v + 1) * texels * 2].to_vec();
             let mut side = res;
             for level in 0..mip_levels {
@@ -271,14 +287,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn downsampling_keeps_coverage_and_ignores_empty_texels() {
+    fn downsampling_keeps_coverage_premultiplies_colour_and_ignores_empty_texels() {
         let lut: [f32; 256] = std::array::from_fn(|i| srgb_to_linear(i as u8));
         // 2×2: one covered red texel at depth 0.25, three empty (depth 1).
         let color = [255, 0, 0, 255, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
         let one = f16::from_f32(1.0).to_bits();
         let data = [f16::from_f32(0.25).to_bits(), f16::from_f32(0.5).to_bits(), one, one, one, one, one, one];
-        let (c, d) = downsample(&color, &data, 2, &lut);
-        assert_eq!(c, vec![255, 0, 0, 64]);
+        let (c, d) = downsample(&premultiplied(&color, &lut), &data, 2, &lut);
+        // A quarter of the red in linear light, premultiplied: what filtering four texels
+        // gives, so that colour / coverage is the covered texel's own red again.
+        assert_eq!(c, vec![linear_to_srgb(0.25), 0, 0, 64]);
+        assert!((srgb_to_linear(c[0]) / (f32::from(c[3]) / 255.0) - 1.0).abs() < 0.02);
         assert_eq!(f16::from_bits(d[0]).to_f32(), 0.25);
         assert_eq!(f16::from_bits(d[1]).to_f32(), 0.5);
         assert_eq!(linear_to_srgb(srgb_to_linear(200)), 200);
