@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod frames;
+pub mod handover;
 pub mod metrics;
 pub mod plot;
 pub mod screen_size;

@@ -1,0 +1,159 @@
+//! The hand-over from impostors to the terrain's canopy layer, measured as issue 11 measures
+//! it: flat ground under a uniform stand, a camera 1,000 m up pitched 30° down, haze off, the
+//! sun behind the camera (front-lit) or ahead of it (back-lit).
+//!
+//! The picture is rendered three ways: as the scene is (impostors out to `forest_distance_m`
+//! R, the canopy layer fading in over its last fifth), with the canopy layer everywhere (the
+//! impostors' reach cut to 1 m), and bare (no forest: the depth that tells tree pixels from
+//! the floor). Per ring of distance from the eye (to where each pixel's ray meets the ground)
+//! it sums the linear luminance (un-tone-mapped radiance) of the scene and of the canopy-only
+//! picture, and of the scene's tree and floor pixels apart. Where impostors and canopy agree,
+//! the two luminances match ring by ring.
+
+use crate::app::headless::{HeadlessTarget, COLOR_FORMAT};
+use crate::camera::CameraPose;
+use crate::gpu::GpuContext;
+use crate::lightfield::LightFieldBake;
+use crate::render::FrameInput;
+use crate::scenario::SunKeyframe;
+use crate::sun::{SunPath, SunPosition};
+use crate::terrain::{Heightmap, Terrain};
+use crate::{Renderer, Scene};
+use glam::{DVec2, DVec3};
+
+/// The flat ground's height and side, metres.
+const GROUND_M: f64 = 100.0;
+const SIDE_M: f64 = 20_000.0;
+/// The camera's height above the ground and its pitch.
+const ALTITUDE_M: f64 = 1_000.0;
+const PITCH_DEG: f64 = -30.0;
+const FOV_Y_DEG: f64 = 55.0;
+
+/// One ring of distance from the eye.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Ring {
+    /// Where it starts, metres from the eye.
+    pub from_m: f64,
+    pub pixels: usize,
+    /// Mean luminance of the scene and of the canopy-only picture.
+    pub scene: f64,
+    pub canopy: f64,
+    /// The share of the scene's pixels that trees cover, and the mean luminance of those and
+    /// of the rest (NaN where there are none).
+    pub tree_share: f64,
+    pub tree: f64,
+    pub floor: f64,
+}
+
+/// The set-up: `scene`'s first species alone on flat ground at `density_per_ha`, impostors to
+/// `reach_m`, haze off, the sun `elevation_deg` high at `azimuth_deg` (the camera looks north:
+/// 180° lights the stand from behind it, 0° from ahead).
+pub fn flat_stand(scene: &Scene, density_per_ha: f64, reach_m: f64) -> Scene {
+    let mut s = scene.clone();
+    let hm = Heightmap::from_rows_north_first(2, 2, &[GROUND_M as f32; 4], DVec2::ZERO, DVec2::splat(SIDE_M));
+    s.terrain = Terrain::from_heightmap(hm, 32);
+    s.height_range_m = (GROUND_M, GROUND_M);
+    s.trees.clear();
+    s.forest.truncate(1);
+    s.render.visibility_m = 1.0e7;
+    s.render.forest_distance_m = reach_m;
+    for layer in &mut s.forest {
+        layer.density_per_m2 = density_per_ha / 10_000.0;
+        layer.slope_deg = (0.0, 90.0);
+        layer.altitude_m = (0.0, 10_000.0);
+        layer.mask = None;
+    }
+    s
+}
+
+struct Picture {
+    luminance: Vec<f64>,
+    depth: Vec<f32>,
+}
+
+fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], input: &FrameInput, size: (u32, u32)) -> Picture {
+    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, lightfields, COLOR_FORMAT);
+    let target = HeadlessTarget::new(&ctx.device, size);
+    renderer.stream_forest_now(scene, input);
+    // The shadow maps of a frame out of sequence settle over its first frames.
+    for _ in 0..3 {
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        renderer.render(&ctx.queue, &mut encoder, scene, input, &target.targets(), None);
+        target.copy_to_readback(&mut encoder);
+        target.copy_depth_to_readback(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+        let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+    }
+    let exposure = f64::from(crate::lighting::BASE_EXPOSURE) * scene.render.exposure;
+    let decode = |v: u8| {
+        let c = f64::from(v) / 255.0;
+        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
+        -(1.0 - linear.min(0.999)).ln() / exposure
+    };
+    let img = target.read_image(&ctx.device);
+    let luminance = img.pixels().map(|p| 0.2126 * decode(p[0]) + 0.7152 * decode(p[1]) + 0.0722 * decode(p[2])).collect();
+    Picture { luminance, depth: target.read_depth(&ctx.device) }
+}
+
+/// Distance from the camera to where pixel (x, y)'s ray meets the flat ground, if it does.
+fn ground_distance(camera: &CameraPose, size: (u32, u32), x: u32, y: u32) -> Option<f64> {
+    let (forward, right, up) = camera.basis();
+    let t = (FOV_Y_DEG.to_radians() * 0.5).tan();
+    let aspect = f64::from(size.0) / f64::from(size.1);
+    let nx = (f64::from(x) + 0.5) / f64::from(size.0) * 2.0 - 1.0;
+    let ny = 1.0 - (f64::from(y) + 0.5) / f64::from(size.1) * 2.0;
+    let dir = forward + right * (nx * t * aspect) + up * (ny * t);
+    let s = (GROUND_M - camera.position.z) / dir.z;
+    (s > 0.0).then(|| (dir * s).length())
+}
+
+/// The rings of `ring_m` from the eye up to `until_m` of `stand` (from `flat_stand`) at
+/// `size`, with the sun at (`azimuth_deg`, `elevation_deg`).
+pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &[LightFieldBake], sun: SunPosition, size: (u32, u32), ring_m: f64, until_m: f64) -> Vec<Ring> {
+    let mut scene = stand.clone();
+    scene.sun = SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg: sun.azimuth_deg, elevation_deg: sun.elevation_deg }]);
+    let mut canopy_only = scene.clone();
+    canopy_only.render.forest_distance_m = 1.0;
+    let mut bare = scene.clone();
+    bare.forest.clear();
+    let camera = CameraPose { position: DVec3::new(SIDE_M / 2.0, 3_000.0, GROUND_M + ALTITUDE_M), heading_deg: 0.0, pitch_deg: PITCH_DEG, roll_deg: 0.0 };
+    let input = FrameInput { camera, fov_y_deg: FOV_Y_DEG, sim_time_s: 0.0, sun };
+    let full = render(ctx, &scene, lightfields, &input, size);
+    let canopy = render(ctx, &canopy_only, lightfields, &input, size);
+    let ground = render(ctx, &bare, lightfields, &input, size);
+    let count = (until_m / ring_m).ceil() as usize;
+    // Per ring: pixels, Σ scene, Σ canopy, tree pixels, Σ tree, Σ floor.
+    let mut sums = vec![[0.0f64; 6]; count];
+    for y in 0..size.1 {
+        for x in 0..size.0 {
+            let Some(d) = ground_distance(&camera, size, x, y) else { continue };
+            let Some(r) = sums.get_mut((d / ring_m) as usize) else { continue };
+            let i = (y * size.0 + x) as usize;
+            r[0] += 1.0;
+            r[1] += full.luminance[i];
+            r[2] += canopy.luminance[i];
+            if full.depth[i] != ground.depth[i] {
+                r[3] += 1.0;
+                r[4] += full.luminance[i];
+            } else {
+                r[5] += full.luminance[i];
+            }
+        }
+    }
+    sums.iter()
+        .enumerate()
+        .filter(|(_, r)| r[0] > 0.0)
+        .map(|(k, r)| {
+            let floor = r[0] - r[3];
+            Ring {
+                from_m: k as f64 * ring_m,
+                pixels: r[0] as usize,
+                scene: r[1] / r[0],
+                canopy: r[2] / r[0],
+                tree_share: r[3] / r[0],
+                tree: if r[3] > 0.0 { r[4] / r[3] } else { f64::NAN },
+                floor: if floor > 0.0 { r[5] / floor } else { f64::NAN },
+            }
+        })
+        .collect()
+}
