@@ -158,7 +158,8 @@ fn fs_card_light(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let lod = bitcast<f32>(id.w);
     let view = i32(id.y & 0xffffu);
     let colour = textureSampleLevel(lf_colour, lf_sampler, uv, view, lod);
-    let occlusion = textureSampleLevel(lf_data, lf_sampler, uv, view, lod).y;
+    // Colour and δ premultiplied by coverage (src/lightfield/textures.rs `premultiplied`).
+    let occlusion = textureSampleLevel(lf_data, lf_sampler, uv, view, lod).y / max(colour.a, 1e-4);
     let albedo = colour.rgb / max(colour.a, 1e-4);
     let local = unrotate_yaw(rel - sphere.xyz, inst.yaw) / sphere.w;
     let path = view_light_path(local, id.y >> 16u, lod).x * species.sphere.w;

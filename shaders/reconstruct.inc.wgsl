@@ -7,7 +7,7 @@
 struct ViewSample {
     // Colour premultiplied by coverage, coverage in alpha.
     colour: vec4<f32>,
-    // Stored depth and occlusion.
+    // Stored depth, and occlusion premultiplied by coverage.
     data: vec2<f32>,
     // depth_i(p) - stored depth: >= 0 when p is at or behind the view's surface.
     behind: f32,
@@ -56,7 +56,7 @@ struct Hit {
 };
 
 // Blend of the three views at one point of the ray (the iterative methods' colour, eq. 6).
-// Occlusion is accumulated premultiplied by coverage, like colour.
+// Occlusion is stored and accumulated premultiplied by coverage, like colour.
 fn blend_at(w: ViewWeights, t: f32) -> Hit {
     var h: Hit;
     h.t = t;
@@ -65,7 +65,7 @@ fn blend_at(w: ViewWeights, t: f32) -> Hit {
     for (var i = 0u; i < 3u; i++) {
         let s = sample_view(w.views[i], t);
         h.colour += w.weights[i] * s.colour;
-        h.occlusion += w.weights[i] * s.colour.a * s.data.y;
+        h.occlusion += w.weights[i] * s.data.y;
     }
     h.found = h.colour.a >= g_alpha_cut;
     return h;
@@ -111,7 +111,7 @@ fn reconstruct_billboard(w: ViewWeights) -> Hit {
     h.found = s.colour.a >= g_alpha_cut;
     h.t = plane.y;
     h.colour = s.colour;
-    h.occlusion = s.colour.a * s.data.y;
+    h.occlusion = s.data.y;
     return h;
 }
 
@@ -225,7 +225,7 @@ fn march(w: ViewWeights, t_from: f32, t_to: f32, steps: u32, start_in_front: boo
             total += w.weights[i];
             h.t += w.weights[i] * hit_t[i];
             h.colour += w.weights[i] * s.colour;
-            h.occlusion += w.weights[i] * s.colour.a * s.data.y;
+            h.occlusion += w.weights[i] * s.data.y;
         }
     }
     h.found = total > 0.0;
