@@ -45,9 +45,8 @@ pub struct Ring {
     pub floor: f64,
 }
 
-/// The set-up: `scene`'s first species alone on flat ground at `density_per_ha`, impostors to
-/// `reach_m`, haze off, the sun `elevation_deg` high at `azimuth_deg` (the camera looks north:
-/// 180° lights the stand from behind it, 0° from ahead).
+/// The set-up: `scene`'s first scattered layer alone (no placed trees), on flat ground at
+/// `density_per_ha` everywhere, impostors to `reach_m`, haze off. `measure` sets the sun.
 pub fn flat_stand(scene: &Scene, density_per_ha: f64, reach_m: f64) -> Scene {
     let mut s = scene.clone();
     let hm = Heightmap::from_rows_north_first(2, 2, &[GROUND_M as f32; 4], DVec2::ZERO, DVec2::splat(SIDE_M));
@@ -108,7 +107,9 @@ fn ground_distance(camera: &CameraPose, size: (u32, u32), x: u32, y: u32) -> Opt
 }
 
 /// The rings of `ring_m` from the eye up to `until_m` of `stand` (from `flat_stand`) at
-/// `size`, with the sun at (`azimuth_deg`, `elevation_deg`).
+/// `size`, under `sun` (the camera looks north: an azimuth of 180° lights the stand from
+/// behind it, 0° from ahead). Each of the three pictures builds its own renderer, so that the
+/// canopy-only and bare scenes get the plans and coverage maps they would have alone.
 pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &[LightFieldBake], sun: SunPosition, size: (u32, u32), ring_m: f64, until_m: f64) -> Vec<Ring> {
     let mut scene = stand.clone();
     scene.sun = SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg: sun.azimuth_deg, elevation_deg: sun.elevation_deg }]);
