@@ -52,6 +52,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<u8> {
                 size: args.size,
                 trees: args.trees,
                 calibrate_every: args.calibrate_every,
+                runs: args.runs,
                 progress: true,
             };
             let report = bench(&ctx, &scene, &lightfields, &opts).context("bench failed")?;

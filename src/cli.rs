@@ -189,6 +189,10 @@ pub struct BenchArgs {
     /// Frames between runs of the calibration workload.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub calibrate_every: u64,
+    /// Runs of the flythrough, each from a fresh renderer; each frame keeps its fastest run,
+    /// so that a stall of the machine in one run does not count as the frame's cost.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub runs: u32,
     /// Also store the run as the baseline, at this path [default: bench/baseline-<adapter>.json].
     #[arg(long, num_args = 0..=1, value_name = "PATH")]
     pub write_baseline: Option<Option<PathBuf>>,

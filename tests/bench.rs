@@ -105,6 +105,37 @@ fn two_runs_of_one_build_give_identical_counters_and_never_slower() {
 }
 
 #[test]
+fn several_runs_keep_each_frames_fastest_and_the_work_of_one() {
+    let out = tmp("runs");
+    let o = {
+        let _one = GPU.lock().unwrap_or_else(|e| e.into_inner());
+        sylva(&["bench", "scenarios/demo.ron", "--frames", "40", "--warmup", "8", "--size", "320x180", "--runs", "2", "--out", out.to_str().unwrap()])
+    };
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("each the fastest of 2 runs"), "{}", text(&o));
+    assert!(!text(&o).contains("differ between runs"), "a deterministic flythrough repeats its work: {}", text(&o));
+    let (runs, single) = (json(&out.join("bench.json")), json(baseline()));
+    assert_eq!(runs["runs"], 2);
+    assert_eq!(single["runs"], 1);
+    // Both runs' calibrations are kept, the same number each.
+    let samples = |r: &serde_json::Value| r["calibration"]["samples"].as_array().unwrap().len();
+    assert_eq!(samples(&runs), 2 * samples(&single));
+    // Every frame is one run's, whole: the same frames and work as a single run's.
+    let frames = |r: &serde_json::Value| r["frames"].as_array().unwrap().clone();
+    assert_eq!(frames(&runs).len(), 32);
+    for (a, b) in frames(&runs).iter().zip(frames(&single)) {
+        assert_eq!((&a["index"], &a["counters"], &a["trees_drawn"]), (&b["index"], &b["counters"], &b["trees_drawn"]));
+        let (unit, wall) = (a["calibration_ms"].as_f64().unwrap(), a["wall_ms"].as_f64().unwrap());
+        assert!((a["normalised"]["frame"].as_f64().unwrap() - wall / unit).abs() < 1e-9, "{a}");
+    }
+    // Compared with a single run, the header says so.
+    let (code, cmp, text) = compare(&out.join("bench.json"), baseline(), &tmp("runs-compare"));
+    assert!([0, 5].contains(&code), "{text}");
+    assert_eq!(cmp["counters_identical"], true, "{text}");
+    assert!(text.contains("runs: each frame the fastest of 2 (new) and 1 (base)"), "{text}");
+}
+
+#[test]
 fn a_busy_machine_during_one_run_never_makes_an_unchanged_build_slower() {
     // The baseline first, quiet; then the GPU is held from before the load starts until it
     // stops, so that the load disturbs this test's run alone and no other test's.

@@ -195,6 +195,8 @@ pub struct Comparison {
     pub base_testbed: Testbed,
     /// Where the testbeds differ (empty: the same).
     pub testbed_differences: Vec<String>,
+    /// Runs of the flythrough each report's frames are the fastest of: new, base.
+    pub runs: (u32, u32),
     /// Whether the time verdicts are advisory (another machine).
     pub times_advisory: bool,
     /// Whether the counter verdicts are advisory (another adapter or driver).
@@ -335,6 +337,7 @@ pub fn compare(new: &BenchReport, base: &BenchReport, opts: &CompareOptions) -> 
         new_testbed: new.testbed.clone(),
         base_testbed: base.testbed.clone(),
         testbed_differences,
+        runs: (new.runs, base.runs),
         times_advisory,
         counters_advisory,
         options: *opts,

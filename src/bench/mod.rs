@@ -189,6 +189,10 @@ pub struct BenchReport {
     pub frames_rendered: u64,
     /// Warm-up frames rendered first and dropped.
     pub warmup: u64,
+    /// Runs of the flythrough whose fastest frame each frame keeps (`sylva bench --runs`); 1
+    /// in reports that predate the option.
+    #[serde(default = "one_run")]
+    pub runs: u32,
     /// Whether the adapter gave pipeline statistics.
     pub pipeline_statistics: bool,
     /// Bytes of the renderer's textures (shadow maps, terrain, light fields).
@@ -197,6 +201,10 @@ pub struct BenchReport {
     pub calibration: CalibrationSummary,
     /// The measured frames, in order.
     pub frames: Vec<BenchFrame>,
+}
+
+fn one_run() -> u32 {
+    1
 }
 
 /// Why a bench file could not be read or written.
@@ -303,8 +311,10 @@ impl BenchReport {
         let c = &self.calibration;
         let rows: Vec<String> = self.medians().iter().map(|(row, ms, cu)| format!("{row} {ms:.2} ms = {cu:.3} cu")).collect();
         let trees = self.frames.iter().map(|f| f.trees_drawn as f64).sum::<f64>() / self.frames.len().max(1) as f64;
+        let tail = self.frame_tail();
+        let runs = if self.runs > 1 { format!(", each the fastest of {} runs", self.runs) } else { String::new() };
         format!(
-            "bench of {} on {} ({}), {}x{}, trees {}: {} frames measured after {} warm-up frames; calibration median {:.3} ms, CV {:.1}% (robust {:.1}%) over {} samples; medians: {}; {} trees in view a frame, {:.1} MiB of textures, pipeline statistics {}",
+            "bench of {} on {} ({}), {}x{}, trees {}: {} frames measured after {} warm-up frames{runs}; calibration median {:.3} ms, CV {:.1}% (robust {:.1}%) over {} samples; medians: {}; frame p95 {:.3} cu, p99 {:.3} cu, p99/p50 {:.3}; {} trees in view a frame, {:.1} MiB of textures, pipeline statistics {}",
             self.scenario,
             self.testbed.adapter,
             self.testbed.driver,
@@ -318,10 +328,21 @@ impl BenchReport {
             100.0 * c.robust_cv,
             c.samples.iter().filter(|s| s.before_frame >= self.warmup).count(),
             rows.join(", "),
+            tail[1],
+            tail[2],
+            tail[2] / tail[0].max(1e-12),
             trees.round(),
             self.texture_bytes as f64 / (1024.0 * 1024.0),
             if self.pipeline_statistics { "recorded" } else { "not offered by the adapter" },
         )
+    }
+
+    /// The frame's normalised time at the 50th, 95th and 99th percentiles (nearest rank, as `budget.json`'s) over
+    /// the measured frames, calibration units.
+    pub fn frame_tail(&self) -> [f64; 3] {
+        let mut cu: Vec<f64> = self.frames.iter().map(|f| f.normalised.get("frame").copied().unwrap_or(0.0)).collect();
+        cu.sort_by(f64::total_cmp);
+        [50.0, 95.0, 99.0].map(|p| crate::budget::percentile(&cu, p))
     }
 
     /// The median of each time row over the measured frames, ms and calibration units:

@@ -56,6 +56,11 @@ impl Comparison {
                 if self.counters_advisory { ", and so are the counters" } else { "; the counters still decide" }
             ));
         }
+        if self.runs.0 != self.runs.1 {
+            // The fastest of several runs sheds the machine's stalls that one run keeps: the
+            // tails compare unalike, the medians barely.
+            lines.push(format!("runs: each frame the fastest of {} (new) and {} (base)", self.runs.0, self.runs.1));
+        }
         let c = &self.calibration;
         lines.push(format!(
             "calibration: base {:.3} ms (robust CV {:.1}%, CV {:.1}%), new {:.3} ms (robust CV {:.1}%, CV {:.1}%, shift {}); limits: robust CV {:.0}%, shift ±{:.0}%{}",

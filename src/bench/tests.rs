@@ -62,6 +62,7 @@ fn run(seed: u64, jitter: f64, forest_factor: f64, instance_factor: f64, cv: f64
         scenario: "demo".into(),
         frames_rendered: 130,
         warmup: 10,
+        runs: 1,
         pipeline_statistics: true,
         texture_bytes: 70 << 20,
         calibration: CalibrationSummary { every_frames: 4, repeats: 3, median_ms: 14.0, cv: 2.0 * cv, robust_cv: cv, samples: Vec::new() },
