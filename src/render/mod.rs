@@ -338,7 +338,7 @@ impl Renderer {
                 // hidden by a nearer caster fails the early depth test (the cards only discard).
                 let frame = &self.shadow_frame_bind_groups[k * SHADOW_PIECES + i];
                 if let Some(forest) = &self.forest {
-                    forest.draw_shadow(&mut pass, k, frame);
+                    forest.draw_shadow(&mut pass, k, i, frame);
                 }
                 self.terrain.draw_shadow(&mut pass, k, frame);
             }
@@ -443,7 +443,8 @@ impl Renderer {
         let tiles = &self.tiles;
         if let Some(forest) = &mut self.forest {
             let trees = scene.trees.iter().chain(tiles.trees());
-            forest.prepare_casters(&self.device, queue, trees, input, k, sun_view_proj, job.key.extent_m, job.clip_rect());
+            let pieces: Vec<_> = job.pieces().iter().map(|p| shadow_job::window_clip_rect(p.window)).collect();
+            forest.prepare_casters(&self.device, queue, trees, input, k, sun_view_proj, job.key.extent_m, &pieces);
         }
     }
 

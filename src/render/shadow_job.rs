@@ -31,6 +31,8 @@ pub struct ShadowJob {
 pub struct Piece {
     /// Texture texels: x, y, width, height.
     pub scissor: [u32; 4],
+    /// The same texels in the window: x, y, width, height (row 0 at the top).
+    pub window: [u32; 4],
     /// Whether the piece's window texels wrapped past the texture's right (x) and bottom (y)
     /// edges to land where it is.
     pub wrapped: (bool, bool),
@@ -58,9 +60,7 @@ impl ShadowJob {
 
     /// The job's rectangle in the window's clip space: (x low, x high, y low, y high).
     pub fn clip_rect(&self) -> (f64, f64, f64, f64) {
-        let n = f64::from(SHADOW_SIZE);
-        let [x, y, w, h] = self.rect.map(f64::from);
-        (2.0 * x / n - 1.0, 2.0 * (x + w) / n - 1.0, 1.0 - 2.0 * (y + h) / n, 1.0 - 2.0 * y / n)
+        window_clip_rect(self.rect)
     }
 
     /// `view_proj` (the window's) stretched so that the job's rectangle fills clip space: the
@@ -78,13 +78,25 @@ impl ShadowJob {
         let (ox, oy) = self.key.texel_offset();
         let [x, y, w, h] = self.rect;
         let mut pieces = Vec::new();
+        // A texture texel t of a piece lies at window texel t − offset, plus a whole map where
+        // the piece wrapped.
+        let window = |t: u32, offset: u32, wrapped: bool| t + if wrapped { SHADOW_SIZE } else { 0 } - offset;
         for (x0, x1, wx) in split(x, x + w, ox) {
             for (y0, y1, wy) in split(y, y + h, oy) {
-                pieces.push(Piece { scissor: [x0, y0, x1 - x0, y1 - y0], wrapped: (wx, wy) });
+                let (wx0, wy0) = (window(x0, ox, wx), window(y0, oy, wy));
+                pieces.push(Piece { scissor: [x0, y0, x1 - x0, y1 - y0], window: [wx0, wy0, x1 - x0, y1 - y0], wrapped: (wx, wy) });
             }
         }
         pieces
     }
+}
+
+/// Window texels `[x, y, w, h]` (row 0 at the top) in the window's clip space: (x low, x
+/// high, y low, y high).
+pub fn window_clip_rect(rect: [u32; 4]) -> (f64, f64, f64, f64) {
+    let n = f64::from(SHADOW_SIZE);
+    let [x, y, w, h] = rect.map(f64::from);
+    (2.0 * x / n - 1.0, 2.0 * (x + w) / n - 1.0, 1.0 - 2.0 * (y + h) / n, 1.0 - 2.0 * y / n)
 }
 
 impl Piece {
@@ -242,6 +254,18 @@ mod tests {
                 assert!(pieces.len() <= 4);
                 for p in &pieces {
                     assert!(p.scissor[0] + p.scissor[2] <= SHADOW_SIZE && p.scissor[1] + p.scissor[3] <= SHADOW_SIZE, "{p:?}");
+                }
+                // In the window, the pieces tile the job's rectangle: each of its texels lies in
+                // exactly one, and lands on the texture where the piece's scissor says.
+                let (ox, oy) = key.texel_offset();
+                for (tx, ty) in [(0, 0), (job.rect[2] - 1, job.rect[3] - 1), (job.rect[2] / 2, job.rect[3] / 3), (63, 1)] {
+                    let (wx, wy) = (job.rect[0] + tx.min(job.rect[2] - 1), job.rect[1] + ty.min(job.rect[3] - 1));
+                    let inside = |r: [u32; 4]| (r[0]..r[0] + r[2]).contains(&wx) && (r[1]..r[1] + r[3]).contains(&wy);
+                    let holding: Vec<&Piece> = pieces.iter().filter(|p| inside(p.window)).collect();
+                    assert_eq!(holding.len(), 1, "window texel ({wx}, {wy}) of {job:?}");
+                    let p = holding[0];
+                    let on_texture = ((wx + ox) % SHADOW_SIZE, (wy + oy) % SHADOW_SIZE);
+                    assert_eq!(on_texture, (p.scissor[0] + wx - p.window[0], p.scissor[1] + wy - p.window[1]), "{p:?}");
                 }
             }
         }

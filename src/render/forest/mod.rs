@@ -72,8 +72,10 @@ struct SpeciesGpu {
     light_rect: light::CoveredRect,
     /// Whether this frame draws the mid mode between the two.
     mid_drawn: bool,
-    /// Per shadow cascade, the trees casting into its map as of its last drawing.
+    /// Per shadow cascade, the trees casting into its map as of its last drawing, piece by
+    /// piece of its job: piece i's are instances `caster_ranges[cascade][i]`.
     casters: [InstanceList; crate::render::shadow::CASCADES],
+    caster_ranges: [Vec<std::ops::Range<u32>>; crate::render::shadow::CASCADES],
 }
 
 /// What each tree of a list is drawn as.
@@ -102,22 +104,27 @@ impl SpeciesGpu {
 
     /// Draws `list`'s instances with the bound pipeline, each as `proxy`.
     fn draw_list(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, proxy: Proxy<'_>) {
+        self.draw_instances(pass, list, 0..list.count, proxy);
+    }
+
+    /// Draws instances `range` of `list` with the bound pipeline, each as `proxy`.
+    fn draw_instances(&self, pass: &mut ProbedPass<'_>, list: &InstanceList, range: std::ops::Range<u32>, proxy: Proxy<'_>) {
         match proxy {
             Proxy::Mesh => {
                 pass.set_bind_group(1, &self.model.bind_group, &[]);
                 pass.set_vertex_buffer(0, self.model.vertices.slice(..));
                 pass.set_vertex_buffer(1, list.buffer.slice(..));
                 pass.set_index_buffer(self.model.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..self.model.index_count, 0, 0..list.count);
+                pass.draw_indexed(0..self.model.index_count, 0, range);
             }
             Proxy::Cube => {
                 pass.set_vertex_buffer(0, list.buffer.slice(..));
-                pass.draw(0..36, 0..list.count);
+                pass.draw(0..36, range);
             }
             Proxy::Card(indices) => {
                 pass.set_vertex_buffer(0, list.buffer.slice(..));
                 pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint16);
-                pass.draw_indexed(0..6, 0, 0..list.count);
+                pass.draw_indexed(0..6, 0, range);
             }
         }
     }
@@ -239,6 +246,7 @@ impl ForestPass {
             light_rect: light::CoveredRect::EMPTY,
             mid_drawn: false,
             casters: std::array::from_fn(|_| InstanceList::new(device, 1)),
+            caster_ranges: Default::default(),
         }
     }
 
@@ -361,9 +369,10 @@ impl ForestPass {
         }
     }
 
-    /// Draws cascade `cascade`'s casters into its shadow pass (`frame_bind_group` holds the
-    /// sun's view), in the caster mode of the tree mode.
-    pub fn draw_shadow(&self, pass: &mut ProbedPass<'_>, cascade: usize, frame_bind_group: &wgpu::BindGroup) {
+    /// Draws cascade `cascade`'s casters into piece `piece` of its shadow pass
+    /// (`frame_bind_group` holds the sun's view of the piece), in the caster mode of the tree
+    /// mode.
+    pub fn draw_shadow(&self, pass: &mut ProbedPass<'_>, cascade: usize, piece: usize, frame_bind_group: &wgpu::BindGroup) {
         let mode = pipelines::caster_mode(self.mode);
         let Some(pipeline) = self.shadow_pipelines.get(&mode) else {
             return;
@@ -383,7 +392,8 @@ impl ForestPass {
             } else {
                 Proxy::Cube
             };
-            s.draw_list(pass, &s.casters[cascade], proxy);
+            let range = s.caster_ranges[cascade].get(piece).cloned().unwrap_or(0..0);
+            s.draw_instances(pass, &s.casters[cascade], range, proxy);
         }
     }
 }

@@ -104,9 +104,11 @@ impl ForestPass {
     }
 
     /// Uploads the trees (of `trees`) that cast into shadow cascade `cascade`'s map while it
-    /// draws the clip-space rectangle `clip_rect` (x low, x high, y low, y high) of
-    /// `sun_view_proj` (camera-relative, a map
-    /// `extent_m` metres across), for the camera of `input`.
+    /// draws the clip-space rectangles `pieces` (each x low, x high, y low, y high, the parts of
+    /// its job that do not wrap across the texture's edges) of `sun_view_proj` (camera-relative,
+    /// a map `extent_m` metres across), for the camera of `input`. Each piece gets the trees
+    /// that reach into it, nearest the sun first: a tree is set up and binned only for the
+    /// pieces it can darken, not for every piece of its band.
     #[allow(clippy::too_many_arguments)]
     pub fn prepare_casters<'t>(
         &mut self,
@@ -117,25 +119,34 @@ impl ForestPass {
         cascade: usize,
         sun_view_proj: glam::DMat4,
         extent_m: f64,
-        clip_rect: (f64, f64, f64, f64),
+        pieces: &[(f64, f64, f64, f64)],
     ) {
         let eye = input.camera.position;
         // Clip space is two units across the map's `extent_m`.
         let to_clip = 2.0 / extent_m;
-        // With their depths from the sun: casters are drawn nearest the sun first.
-        let mut lists: Vec<Vec<(f64, TreeInstance)>> = vec![Vec::new(); self.species.len()];
+        // Per species and piece, with their depths from the sun: casters are drawn nearest
+        // the sun first.
+        let mut lists: Vec<Vec<Vec<(f64, TreeInstance)>>> = vec![vec![Vec::new(); pieces.len()]; self.species.len()];
         for t in trees {
             let (centre, radius) = self.bounding_sphere(t, eye);
             let p = sun_view_proj.project_point3(centre);
             let r = radius * to_clip;
-            let (x0, x1, y0, y1) = clip_rect;
-            if p.x < x0 - r || p.x > x1 + r || p.y < y0 - r || p.y > y1 + r {
-                continue;
+            for (i, &(x0, x1, y0, y1)) in pieces.iter().enumerate() {
+                if p.x >= x0 - r && p.x <= x1 + r && p.y >= y0 - r && p.y <= y1 + r {
+                    lists[t.species][i].push((p.z, TreeInstance::of(t, eye)));
+                }
             }
-            lists[t.species].push((p.z, TreeInstance::of(t, eye)));
         }
-        for (s, list) in self.species.iter_mut().zip(&mut lists) {
-            s.casters[cascade].upload_sorted(device, queue, list);
+        for (s, by_piece) in self.species.iter_mut().zip(&mut lists) {
+            let mut all = Vec::new();
+            s.caster_ranges[cascade].clear();
+            for list in by_piece {
+                list.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+                let start = all.len() as u32;
+                all.extend(list.iter().map(|(_, t)| *t));
+                s.caster_ranges[cascade].push(start..all.len() as u32);
+            }
+            s.casters[cascade].upload(device, queue, &all);
         }
     }
 
