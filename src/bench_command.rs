@@ -14,16 +14,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<u8> {
     match args.action {
         Some(BenchAction::Compare { new, base, threshold, max_calibration_cv, max_calibration_shift, out }) => {
             let (new_report, base_report) = (BenchReport::load(&new)?, BenchReport::load(&base)?);
+            let dir = out.unwrap_or_else(|| new.parent().map_or_else(|| PathBuf::from("."), Path::to_owned));
+            crate::writable_dir(&dir)?;
             let opts = CompareOptions { threshold, max_calibration_cv, max_calibration_shift, ..CompareOptions::default() };
             let cmp = compare(&new_report, &base_report, &opts).map_err(|e| InputError(format!("{} against {}: {e}", new.display(), base.display())))?;
             println!("new {} against base {}", new.display(), base.display());
             println!("{}", cmp.text());
-            let dir = out.unwrap_or_else(|| new.parent().map_or_else(|| PathBuf::from("."), Path::to_owned));
             let write = |name: &str, text: String| {
                 let path = dir.join(name);
                 std::fs::write(&path, text).with_context(|| path.display().to_string())
             };
-            std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
             write("compare.json", serde_json::to_string_pretty(&cmp).expect("the comparison serialises"))?;
             write("compare.md", cmp.markdown())?;
             write("compare.svg", plot::svg(&cmp, &new_report, &base_report))?;
@@ -40,11 +40,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<u8> {
             if args.warmup >= args.frames {
                 return Err(InputError(format!("--warmup {} leaves none of the {} frames to measure", args.warmup, args.frames)).into());
             }
-            let (scene, ctx, lightfields) = open_flight(&scenario, args.adapter.as_deref(), args.cache)?;
+            let out = args.out;
+            let (scene, ctx, lightfields, out_dir) =
+                open_flight(&scenario, args.adapter.as_deref(), args.cache, |s| out.unwrap_or_else(|| Path::new("out").join(&s.name).join("bench")))?;
             if args.warmup >= scene.frame_count {
                 return Err(InputError(format!("--warmup {} leaves none of the flythrough's {} frames to measure", args.warmup, scene.frame_count)).into());
             }
-            let out_dir = args.out.unwrap_or_else(|| Path::new("out").join(&scene.name).join("bench"));
             let opts = BenchOptions {
                 out_dir: out_dir.clone(),
                 frames: args.frames,

@@ -29,8 +29,15 @@ fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
 
 /// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
 /// need, through the cache: what every flythrough host starts with.
-fn open_flight(scenario: &Path, adapter: Option<&str>, cache: Option<PathBuf>) -> anyhow::Result<(Scene, gpu::GpuContext, Vec<sylva::lightfield::LightFieldBake>)> {
+fn open_flight(
+    scenario: &Path,
+    adapter: Option<&str>,
+    cache: Option<PathBuf>,
+    out_dir_for: impl FnOnce(&Scene) -> PathBuf,
+) -> anyhow::Result<(Scene, gpu::GpuContext, Vec<sylva::lightfield::LightFieldBake>, PathBuf)> {
     let (_, scene) = load_scene(scenario)?;
+    let out_dir = out_dir_for(&scene);
+    writable_dir(&out_dir)?;
     let ctx = gpu::create_headless(adapter)?;
     println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
     // Every tree mode reads the light fields (geometry for the sun's path through crowns).
@@ -40,7 +47,19 @@ fn open_flight(scenario: &Path, adapter: Option<&str>, cache: Option<PathBuf>) -
         cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))?
     };
     let lightfields = cooked.into_iter().map(|c| c.bake).collect();
-    Ok((scene, ctx, lightfields))
+    Ok((scene, ctx, lightfields, out_dir))
+}
+
+/// Makes the output folder `dir` and checks that a file can be written in it, before any
+/// work: a folder that cannot be written is a wrong flag (exit 2), found before the GPU starts
+/// or a light field bakes, not after the flight.
+pub fn writable_dir(dir: &Path) -> Result<(), InputError> {
+    let fail = |e: std::io::Error| InputError(format!("--out {}: cannot write there: {e}", dir.display()));
+    std::fs::create_dir_all(dir).map_err(fail)?;
+    let probe = dir.join(format!(".sylva-write-check-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(fail)?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
 }
 
 /// Runs the command; returns the exit code of a run that completed (0, or `bench
@@ -49,8 +68,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
     match cli.command {
         Command::Bench(args) => return bench_command::run(args),
         Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache } => {
-            let (scene, ctx, lightfields) = open_flight(&scenario, adapter.as_deref(), cache)?;
-            let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name));
+            let (scene, ctx, lightfields, out_dir) = open_flight(&scenario, adapter.as_deref(), cache, |s| out.unwrap_or_else(|| Path::new("out").join(&s.name)))?;
             let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees };
             let report = fly(&ctx, &scene, &lightfields, &opts).context("flythrough failed")?;
             println!("{}", report.summary_text());
@@ -71,10 +89,11 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             if scene.species.is_empty() {
                 return Err(anyhow::Error::new(InputError(format!("{}: the scenario declares no species to measure", scenario.display()))));
             }
+            let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name).join("report"));
+            writable_dir(&out_dir)?;
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
             sylva::app::bake::check_views(&ctx, &scene)?;
-            let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name).join("report"));
             let options = sylva::report::ReportOptions { size, repeats, quick };
             let images = out_dir.join("images");
             let report = sylva::report::error_vs_time(&ctx, &scene, options, Some(&cache.unwrap_or_else(default_cache_dir)), Some(&images));
@@ -87,11 +106,11 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             println!("wrote report.json, report.md and error_vs_time.svg to {}", out_dir.display());
         }
         Command::Report { kind: ReportKind::AgainstGeometry { scenario, out, frames, size, trees, cache, adapter } } => {
-            let (scene, ctx, lightfields) = open_flight(&scenario, adapter.as_deref(), cache)?;
+            let (scene, ctx, lightfields, out_dir) =
+                open_flight(&scenario, adapter.as_deref(), cache, |s| out.unwrap_or_else(|| Path::new("out").join(&s.name).join("against-geometry")))?;
             if !scene.draws_trees() {
                 return Err(anyhow::Error::new(InputError(format!("{}: the scenario draws no trees to measure", scenario.display()))));
             }
-            let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scene.name).join("against-geometry"));
             let trees = trees.unwrap_or(scene.render.trees);
             let report = sylva::report::frames::against_geometry(&ctx, &scene, &lightfields, size, frames, trees, Some(&out_dir.join("images")))
                 .with_context(|| out_dir.display().to_string())?;
@@ -154,13 +173,15 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             println!("{summary}");
         }
         Command::Watch { scenario, out, size, frame, trees, exit_after, cache, adapter } => {
-            // Fail on a bad scenario before starting the GPU, with exit code 2.
+            // Fail on a bad scenario or output folder before starting the GPU, with exit code 2.
             scenario::load_file(&scenario)?;
+            let stem = scenario.file_stem().map_or_else(|| "scenario".into(), |s| s.to_string_lossy().into_owned());
+            let out_dir = out.unwrap_or_else(|| Path::new("out").join(stem));
+            writable_dir(&out_dir)?;
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
-            let stem = scenario.file_stem().map_or_else(|| "scenario".into(), |s| s.to_string_lossy().into_owned());
             let opts = sylva::app::watch::WatchOptions {
-                out_dir: out.unwrap_or_else(|| Path::new("out").join(stem)),
+                out_dir,
                 size,
                 frame,
                 trees,
@@ -198,6 +219,23 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
 #[error("{0}")]
 pub struct InputError(pub String);
 
+/// `err` and its causes, joined by ": ", each cause once: an error that already ends with its
+/// cause's message (a path and what the operating system said) does not repeat it.
+fn error_text(err: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in err.chain() {
+        let message = cause.to_string();
+        if text.ends_with(&message) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&message);
+    }
+    text
+}
+
 /// Exit code for an error: input errors 2, no adapter 3, else 1.
 fn exit_code(err: &anyhow::Error) -> u8 {
     for cause in err.chain() {
@@ -231,7 +269,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(code) => ExitCode::from(code),
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", error_text(&err));
             ExitCode::from(exit_code(&err))
         }
     }

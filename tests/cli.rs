@@ -78,6 +78,34 @@ fn bad_flags_exit_2() {
     }
 }
 
+/// An output folder under a regular file cannot be made: every command that writes one says
+/// so with exit 2, naming the folder and the operating system's reason once, before it starts
+/// the GPU or bakes anything.
+#[test]
+fn an_output_folder_that_cannot_be_written_exits_2_before_any_work() {
+    let file = tmp("not-a-folder");
+    std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+    std::fs::write(&file, b"a file, not a folder").unwrap();
+    let out = file.join("frames");
+    let (demo, out_s) = (root().join("scenarios/demo.ron"), out.to_str().unwrap().to_owned());
+    let demo = demo.to_str().unwrap();
+    let commands: [&[&str]; 5] = [
+        &["fly", demo, "--frames", "2", "--out", &out_s],
+        &["bench", demo, "--frames", "12", "--out", &out_s],
+        &["watch", demo, "--exit-after", "1", "--out", &out_s],
+        &["report", "error-vs-time", demo, "--quick", "--out", &out_s],
+        &["report", "against-geometry", demo, "--out", &out_s],
+    ];
+    for args in commands {
+        let o = sylva(args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(&format!("error: --out {out_s}: cannot write there: ")), "{args:?}: {err}");
+        assert_eq!(err.matches("(os error").count(), 1, "the reason once: {err}");
+        assert!(!String::from_utf8_lossy(&o.stdout).contains("adapter:"), "{args:?}: no GPU started");
+    }
+}
+
 #[test]
 fn sun_prints_the_library_solar_position() {
     let out = sylva(&["sun", "--lat", "36.6", "--lon", "-84.2", "--utc", "2026-06-21T17:00:00Z"]);
