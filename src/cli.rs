@@ -43,6 +43,10 @@ pub enum Command {
         /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
         #[arg(long)]
         cache: Option<PathBuf>,
+        /// Continue the interrupted run in DIR (its budget.json says where it stopped), with
+        /// the same scenario, size and tree mode; the frames come out as an uninterrupted run's.
+        #[arg(long, value_name = "DIR", conflicts_with = "out")]
+        resume: Option<PathBuf>,
     },
     /// Bake the light fields of the scenario's species into the cache (skipped when cached).
     Bake {

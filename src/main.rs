@@ -67,12 +67,29 @@ pub fn writable_dir(dir: &Path) -> Result<(), InputError> {
 fn run(cli: Cli) -> anyhow::Result<u8> {
     match cli.command {
         Command::Bench(args) => return bench_command::run(args),
-        Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache } => {
+        Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache, resume } => {
+            let resuming = resume.is_some();
+            let out = resume.or(out);
             let (scene, ctx, lightfields, out_dir) = open_flight(&scenario, adapter.as_deref(), cache, |s| out.unwrap_or_else(|| Path::new("out").join(&s.name)))?;
-            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees };
+            // SIGINT or SIGTERM: the frame in flight is finished and budget.json written.
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            if let Err(e) = ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::SeqCst)) {
+                tracing::warn!("cannot catch SIGINT and SIGTERM ({e}): an interrupted run will leave no budget.json");
+            }
+            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees, resume: resuming, stop: Some(stop) };
             let report = fly(&ctx, &scene, &lightfields, &opts).context("flythrough failed")?;
             println!("{}", report.summary_text());
             println!("wrote {} frames and budget.json to {}", if no_png { 0 } else { report.frames.len() }, out_dir.display());
+            if report.interrupted {
+                println!(
+                    "interrupted after {} frames; continue with: sylva fly {} --resume {} (and the same --frames, --size and --trees)",
+                    report.frames.len(),
+                    scenario.display(),
+                    out_dir.display()
+                );
+                return Ok(INTERRUPTED_EXIT);
+            }
         }
         Command::Bake { scenario, cache, adapter } => {
             let (_, scene) = load_scene(&scenario)?;
@@ -214,6 +231,9 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
     Ok(0)
 }
 
+/// Exit code of a `fly` stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
+const INTERRUPTED_EXIT: u8 = 130;
+
 /// A wrong request that clap cannot see (exit code 2).
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -245,6 +265,7 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || cause.is::<sylva::bench::BenchFileError>()
             || cause.is::<sylva::app::bake::TooManyViews>()
             || cause.is::<sylva::app::live::LoadError>()
+            || matches!(cause.downcast_ref(), Some(sylva::app::fly::FlyError::Resume { .. }))
             || matches!(cause.downcast_ref(), Some(sylva::app::watch::WatchFailure::Load(_)))
             || matches!(cause.downcast_ref(), Some(sylva::app::viewer::ViewError::Load(_)));
         if input {

@@ -199,6 +199,97 @@ fn tmp(name: &str) -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR")).join(name)
 }
 
+/// `fly` in `out` (40 frames of the demo at 160×90), with `extra` arguments, as a child.
+fn spawn_fly(out: &Path, extra: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(["fly", "scenarios/demo.ron", "--frames", "40", "--size", "160x90"])
+        .args(extra)
+        .args(if extra.contains(&"--resume") { vec![] } else { vec!["--out".to_owned(), out.display().to_string()] })
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Sends `signal` to `child` once frame `frame` of its run is on disk, and waits for it.
+fn interrupt_at(mut child: std::process::Child, out: &Path, frame: u64, signal: &str) -> Output {
+    let png = out.join(format!("frame_{frame:05}.png"));
+    let start = std::time::Instant::now();
+    while !png.exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before frame {frame}");
+        assert!(start.elapsed().as_secs() < 300, "frame {frame} never came");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let sent = Command::new("kill").args([signal, &child.id().to_string()]).status().unwrap();
+    assert!(sent.success());
+    child.wait_with_output().unwrap()
+}
+
+fn budget_of(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("budget.json")).unwrap()).unwrap()
+}
+
+fn pngs(out: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(out).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "png")).collect();
+    v.sort();
+    v
+}
+
+/// SIGTERM, then SIGINT, each stop a run after the frame in flight with budget.json written
+/// and exit 130, no half-written file left; `--resume` twice gives the uninterrupted run's
+/// frames byte for byte.
+#[test]
+fn an_interrupted_recording_keeps_its_budget_and_resumes_to_the_same_bytes() {
+    let (whole, cut) = (tmp("fly-whole"), tmp("fly-cut"));
+    let _ = std::fs::remove_dir_all(&cut);
+    let o = spawn_fly(&whole, &[]).wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = interrupt_at(spawn_fly(&cut, &[]), &cut, 3, "-TERM");
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("--resume"), "says how to go on: {stdout}");
+    let budget = budget_of(&cut);
+    let done = budget["frames"].as_array().unwrap().len();
+    assert_eq!(budget["interrupted"], true);
+    assert!((4..40).contains(&done), "{done} frames");
+    assert_eq!(pngs(&cut).len(), done, "a frame for each record");
+    assert!(std::fs::read_dir(&cut).unwrap().all(|e| !e.unwrap().path().to_string_lossy().ends_with(".part")));
+    // Resumed, and stopped again by SIGINT a few frames on.
+    let cut_s = cut.display().to_string();
+    let o = interrupt_at(spawn_fly(&cut, &["--resume", &cut_s]), &cut, done as u64 + 2, "-INT");
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    let again = budget_of(&cut)["frames"].as_array().unwrap().len();
+    assert!(again > done && again < 40, "{done} then {again}");
+    // Resumed to the end: the uninterrupted run's frames, byte for byte.
+    let o = spawn_fly(&cut, &["--resume", &cut_s]).wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let budget = budget_of(&cut);
+    assert_eq!((budget["interrupted"].as_bool(), budget["frames"].as_array().unwrap().len()), (Some(false), 40));
+    assert_eq!(budget["resumed_at_frame"], again as u64);
+    let (a, b) = (pngs(&whole), pngs(&cut));
+    assert_eq!(a.len(), 40);
+    assert_eq!(b.len(), 40);
+    for (x, y) in a.iter().zip(&b) {
+        assert!(std::fs::read(x).unwrap() == std::fs::read(y).unwrap(), "{} differs from the uninterrupted run's", y.display());
+    }
+    // A finished run, an interrupted run of another size, or no run at all: nothing to
+    // resume, exit 2.
+    let other = tmp("fly-other");
+    std::fs::create_dir_all(&other).unwrap();
+    let mut budget = budget_of(&whole);
+    budget["interrupted"] = true.into();
+    std::fs::write(other.join("budget.json"), budget.to_string()).unwrap();
+    let other_s = other.display().to_string();
+    for (extra, says) in [(vec!["--resume", cut_s.as_str()], "not interrupted"), (vec!["--resume", other_s.as_str(), "--size", "64x36"], "at 160x90")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(["fly", "scenarios/demo.ron", "--frames", "40"]).args(&extra).current_dir(root()).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(says) && stderr(&o).contains("cannot resume"), "{}", stderr(&o));
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(["fly", "scenarios/demo.ron", "--resume"]).arg(tmp("fly-none")).current_dir(root()).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
 #[test]
 fn bake_caches_light_fields_and_reports_time_and_memory() {
     let cache = tmp("bake-cache");

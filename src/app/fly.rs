@@ -10,6 +10,8 @@ use crate::render::{FrameStats, Renderer};
 use crate::scene::Scene;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// How to run a flythrough.
@@ -27,6 +29,10 @@ pub struct FlyOptions {
     pub progress: bool,
     /// How trees are drawn, overriding the scenario's.
     pub trees: Option<TreeMode>,
+    /// Continue the interrupted run whose `budget.json` is in `out_dir` (see [`fly`]).
+    pub resume: bool,
+    /// Set (by a SIGINT or SIGTERM handler) to stop after the frame in flight.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// Why a flythrough stopped.
@@ -39,6 +45,14 @@ pub enum FlyError {
         path: PathBuf,
         /// What the operating system said.
         source: std::io::Error,
+    },
+    /// `--resume` found no run it can continue in the folder.
+    #[error("{path}: cannot resume: {message}", path = .path.display())]
+    Resume {
+        /// The folder's budget.json.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
     },
     /// A frame could not be encoded as PNG.
     #[error("{path}: cannot encode the frame: {message}", path = .path.display())]
@@ -54,10 +68,20 @@ fn write_err(path: &Path) -> impl FnOnce(std::io::Error) -> FlyError + '_ {
     move |source| FlyError::Write { path: path.to_owned(), source }
 }
 
-/// Writes an RGBA frame as PNG with fast compression (frames are many; size matters less).
+/// `path` with ".part" after its name: where a file is written before it is renamed to `path`.
+fn part_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_owned();
+    name.push(".part");
+    path.with_file_name(name)
+}
+
+/// Writes an RGBA frame as PNG with fast compression (frames are many; size matters less),
+/// under a temporary name renamed to `path` once whole: a process killed mid-write leaves a
+/// `.part` file, never half a frame under the frame's name.
 pub fn write_png(path: &Path, img: &image::RgbaImage) -> Result<(), FlyError> {
     use image::ImageEncoder;
-    let file = std::fs::File::create(path).map_err(write_err(path))?;
+    let part = part_path(path);
+    let file = std::fs::File::create(&part).map_err(write_err(&part))?;
     let encoder = image::codecs::png::PngEncoder::new_with_quality(
         std::io::BufWriter::new(file),
         image::codecs::png::CompressionType::Fast,
@@ -65,7 +89,38 @@ pub fn write_png(path: &Path, img: &image::RgbaImage) -> Result<(), FlyError> {
     );
     encoder
         .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgba8)
-        .map_err(|e| FlyError::Png { path: path.to_owned(), message: e.to_string() })
+        .map_err(|e| FlyError::Png { path: path.to_owned(), message: e.to_string() })?;
+    std::fs::rename(&part, path).map_err(write_err(path))
+}
+
+/// Writes `text` to `path` through a temporary name, as `write_png` does.
+fn write_whole(path: &Path, text: &str) -> Result<(), FlyError> {
+    let part = part_path(path);
+    std::fs::write(&part, text).map_err(write_err(&part))?;
+    std::fs::rename(&part, path).map_err(write_err(path))
+}
+
+/// The interrupted run that `--resume` continues: `budget.json` in `dir`, of the same scenario,
+/// size and tree mode.
+fn interrupted_run(dir: &Path, scene: &Scene, size: (u32, u32), trees_mode: &str) -> Result<BudgetReport, FlyError> {
+    let path = dir.join("budget.json");
+    let fail = |message: String| FlyError::Resume { path: path.clone(), message };
+    let text = std::fs::read_to_string(&path).map_err(|e| fail(e.to_string()))?;
+    let run: BudgetReport = serde_json::from_str(&text).map_err(|e| fail(format!("not a budget.json: {e}")))?;
+    let frames_in_order = run.frames.iter().enumerate().all(|(k, f)| f.index == k as u64);
+    if !run.interrupted {
+        return Err(fail("that run was not interrupted: nothing to resume".into()));
+    }
+    if (run.scenario.as_str(), run.size, run.trees_mode.as_str(), run.dt_s) != (scene.name.as_str(), [size.0, size.1], trees_mode, scene.dt_s) {
+        return Err(fail(format!(
+            "that run is of scenario {} at {}x{}, trees {}, dt {} s; this one of {} at {}x{}, trees {trees_mode}, dt {} s",
+            run.scenario, run.size[0], run.size[1], run.trees_mode, run.dt_s, scene.name, size.0, size.1, scene.dt_s
+        )));
+    }
+    if !frames_in_order {
+        return Err(fail("its frames are not frames 0, 1, 2, … in order".into()));
+    }
+    Ok(run)
 }
 
 fn ms(since: Instant) -> f64 {
@@ -176,12 +231,23 @@ impl<'a> Flight<'a> {
 
 /// Renders `scene`'s flythrough and writes `budget.json`; returns the report.
 /// `lightfields` holds one light field per species (empty when trees are drawn as geometry).
+///
+/// When `opts.stop` is set, the frame in flight is finished and `budget.json` is written for
+/// the frames done, marked interrupted. With `opts.resume`, the interrupted run in `out_dir`
+/// is continued: a frame depends on the frames before it (the shadow maps are refreshed in
+/// bands and scrolled, the forest streams in), so the frames it did are rendered again, for
+/// that state, without being written (but for any whose PNG is missing), and the frames after
+/// them come out byte for byte as an uninterrupted run's. Their records are the first run's.
 pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetReport, FlyError> {
     std::fs::create_dir_all(&opts.out_dir).map_err(write_err(&opts.out_dir))?;
     let size = opts.size.unwrap_or(scene.render.size);
     let frame_count = opts.frames.map_or(scene.frame_count, |n| n.min(scene.frame_count));
     let budget_ms = scene.render.budget_ms;
     let mut flight = Flight::new(ctx, scene, lightfields, size, opts.trees, false);
+    let done = if opts.resume { interrupted_run(&opts.out_dir, scene, size, flight.trees_mode_name())?.frames } else { Vec::new() };
+    let resumed_at = opts.resume.then_some(done.len() as u64);
+    let stopped = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+    let mut interrupted = false;
     let bar = if opts.progress && frame_count > 30 {
         indicatif::ProgressBar::new(frame_count)
     } else {
@@ -194,8 +260,25 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
     if frame_count > 0 {
         flight.renderer.stream_forest_now(scene, &scene.frame_input(0));
     }
+    let mut done = done.into_iter();
     for k in 0..frame_count {
-        let record = flight.frame(k).record;
+        if stopped() {
+            interrupted = true;
+            break;
+        }
+        let measured = flight.frame(k).record;
+        let path = opts.out_dir.join(format!("frame_{k:05}.png"));
+        if let Some(record) = done.next() {
+            // Rendered again for the state it leaves; written only where the first run's
+            // frame is missing.
+            frames.push(record);
+            if opts.write_png && !path.exists() {
+                write_png(&path, &flight.image())?;
+            }
+            bar.inc(1);
+            continue;
+        }
+        let record = measured;
         if record.over_budget {
             let (part, part_ms) = record.costliest();
             let wall_ms = record.wall_ms;
@@ -207,7 +290,6 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         }
         frames.push(record);
         if opts.write_png {
-            let path = opts.out_dir.join(format!("frame_{k:05}.png"));
             write_png(&path, &flight.image())?;
         }
         bar.inc(1);
@@ -222,9 +304,10 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         budget_ms,
         summary: Summary::of(&frames),
         frames,
+        interrupted,
+        resumed_at_frame: resumed_at,
     };
-    let path = opts.out_dir.join("budget.json");
     let json = serde_json::to_string_pretty(&report).expect("the report serialises");
-    std::fs::write(&path, json).map_err(write_err(&path))?;
+    write_whole(&opts.out_dir.join("budget.json"), &json)?;
     Ok(report)
 }

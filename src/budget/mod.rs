@@ -8,11 +8,11 @@ mod probe;
 pub use gpu_timer::GpuTimer;
 pub use probe::{PassProbe, PassWork, PipelineCounts, ProbedPass};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// The adapter a report was measured on.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct AdapterReport {
     /// Adapter name, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
     pub name: String,
@@ -23,7 +23,7 @@ pub struct AdapterReport {
 }
 
 /// One frame's measurements.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FrameRecord {
     /// Frame number k.
     pub index: u64,
@@ -57,7 +57,7 @@ impl FrameRecord {
 }
 
 /// Statistics of the frames' wall times.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Summary {
     /// Frames measured.
     pub frames: usize,
@@ -120,7 +120,7 @@ impl Summary {
 }
 
 /// The content of `budget.json`.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct BudgetReport {
     /// Where it was measured.
     pub adapter: AdapterReport,
@@ -138,6 +138,14 @@ pub struct BudgetReport {
     pub frames: Vec<FrameRecord>,
     /// Statistics over the frames.
     pub summary: Summary,
+    /// Whether the run was stopped (SIGINT or SIGTERM) before its last frame: `frames` holds
+    /// those done. `sylva fly --resume` continues it.
+    #[serde(default)]
+    pub interrupted: bool,
+    /// The frame a resumed run went on from: the frames before it were rendered (and timed)
+    /// by the run it continued.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_at_frame: Option<u64>,
 }
 
 impl BudgetReport {
