@@ -304,6 +304,25 @@ fn bake_caches_light_fields_and_reports_time_and_memory() {
     assert!(first.contains("MiB of textures"), "{first}");
     let second = run();
     assert!(second.contains("loaded from the cache"), "{second}");
+    // 8 bytes flipped in the middle of the entry: baked again, with a warning naming the file;
+    // then the rewritten entry loads.
+    let entry = std::fs::read_dir(&cache).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "lightfield")).unwrap();
+    let mut bytes = std::fs::read(&entry).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid..mid + 8].iter_mut().for_each(|b| *b ^= 0x5a);
+    std::fs::write(&entry, bytes).unwrap();
+    let o = sylva(&["bake", root().join("tests/scenarios/bunny.ron").to_str().unwrap(), "--cache", cache.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("baked in"), "baked again");
+    assert!(stderr(&o).contains(&format!("{}: the cached light field of bunny is corrupt (its checksum does not match its contents)", entry.display())), "{}", stderr(&o));
+    assert!(run().contains("loaded from the cache"));
+    // A cache folder that cannot be made (under a file): a warning, and the bake in memory.
+    let file = tmp("bake-cache-file");
+    std::fs::write(&file, b"a file").unwrap();
+    let o = sylva(&["bake", root().join("tests/scenarios/bunny.ron").to_str().unwrap(), "--cache", file.join("lf").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("baked in"));
+    assert!(stderr(&o).contains("could not cache the light field of bunny"), "{}", stderr(&o));
 }
 
 #[test]

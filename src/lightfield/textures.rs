@@ -70,9 +70,15 @@ pub fn cook(
 ) -> (LightFieldBake, CookReport) {
     let start = Instant::now();
     let file = cache_dir.map(|dir| cache::path(dir, name, &cache::key(model, &settings)));
-    if let Some(bake) = file.as_deref().and_then(|f| cache::load(f, &settings)) {
-        let report = CookReport { from_cache: true, seconds: start.elapsed().as_secs_f64(), texture_bytes: bake.texture_bytes() };
-        return (bake, report);
+    if let Some(f) = file.as_deref() {
+        match cache::load(f, &settings) {
+            cache::Cached::Hit(bake) => {
+                let report = CookReport { from_cache: true, seconds: start.elapsed().as_secs_f64(), texture_bytes: bake.texture_bytes() };
+                return (bake, report);
+            }
+            cache::Cached::Corrupt(why) => tracing::warn!("{}: the cached light field of {name} is corrupt ({why}): baking it again", f.display()),
+            cache::Cached::Miss => {}
+        }
     }
     let bake = bake::bake(device, queue, model, settings);
     if let Some(f) = &file
