@@ -47,6 +47,10 @@ pub enum Command {
         /// the same scenario, size and tree mode; the frames come out as an uninterrupted run's.
         #[arg(long, value_name = "DIR", conflicts_with = "out")]
         resume: Option<PathBuf>,
+        /// Fly the flythrough over and over, for --frames frames in all (a soak: each frame's
+        /// resident memory is in budget.json).
+        #[arg(long = "loop")]
+        looped: bool,
     },
     /// Bake the light fields of the scenario's species into the cache (skipped when cached).
     Bake {

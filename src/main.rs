@@ -67,7 +67,7 @@ pub fn writable_dir(dir: &Path) -> Result<(), InputError> {
 fn run(cli: Cli) -> anyhow::Result<u8> {
     match cli.command {
         Command::Bench(args) => return bench_command::run(args),
-        Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache, resume } => {
+        Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache, resume, looped } => {
             let resuming = resume.is_some();
             let out = resume.or(out);
             let (scene, ctx, lightfields, out_dir) = open_flight(&scenario, adapter.as_deref(), cache, |s| out.unwrap_or_else(|| Path::new("out").join(&s.name)))?;
@@ -77,7 +77,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             if let Err(e) = ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::SeqCst)) {
                 tracing::warn!("cannot catch SIGINT and SIGTERM ({e}): an interrupted run will leave no budget.json");
             }
-            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees, resume: resuming, stop: Some(stop) };
+            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees, resume: resuming, looped, stop: Some(stop) };
             let report = fly(&ctx, &scene, &lightfields, &opts).context("flythrough failed")?;
             println!("{}", report.summary_text());
             println!("wrote {} frames and budget.json to {}", if no_png { 0 } else { report.frames.len() }, out_dir.display());

@@ -199,6 +199,31 @@ fn tmp(name: &str) -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR")).join(name)
 }
 
+/// A soak: the demo flown in a loop at a tiny size for 5,000 frames (over four times its 1,201)
+/// holds its resident memory: after the first loop, which streams every part of the flight,
+/// it grows by less than 1 %.
+#[test]
+fn a_looped_flight_holds_its_memory_over_5000_frames() {
+    let out = tmp("soak");
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(["fly", "scenarios/demo.ron", "--loop", "--frames", "5000", "--size", "64x36", "--no-png", "--out"])
+        .arg(&out)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let budget = budget_of(&out);
+    let frames = budget["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 5000);
+    // Looped: frame 1201 shows the flythrough's frame 0 again.
+    assert_eq!(frames[1201]["sim_time_s"], frames[0]["sim_time_s"]);
+    let rss: Vec<f64> = frames.iter().map(|f| f["rss_mib"].as_f64().expect("Linux reports VmRSS")).collect();
+    let settled = rss[1201];
+    let most = rss[1201..].iter().copied().fold(0.0, f64::max);
+    assert!(settled > 50.0, "{settled} MiB");
+    assert!(most < settled * 1.01, "resident memory grew from {settled:.1} MiB (frame 1201) to {most:.1} MiB");
+}
+
 /// `fly` in `out` (40 frames of the demo at 160×90), with `extra` arguments, as a child.
 fn spawn_fly(out: &Path, extra: &[&str]) -> std::process::Child {
     Command::new(env!("CARGO_BIN_EXE_sylva"))

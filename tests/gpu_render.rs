@@ -547,7 +547,7 @@ fn a_recording_starts_with_the_whole_forest_of_its_first_view() {
     let mut scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
     scene.bake.resolution = 64;
     let out = out_dir().join("first-frame");
-    let opts = sylva::app::fly::FlyOptions { out_dir: out.clone(), frames: Some(4), size: Some(SIZE), write_png: true, progress: false, trees: None, resume: false, stop: None };
+    let opts = sylva::app::fly::FlyOptions { out_dir: out.clone(), frames: Some(4), size: Some(SIZE), write_png: true, progress: false, trees: None, resume: false, looped: false, stop: None };
     let report = sylva::app::fly::fly(gpu(), &scene, &lightfields(&scene), &opts).unwrap();
     // The camera holds still: frame 3, with every tile long made, is the settled view.
     let first = image::open(out.join("frame_00000.png")).unwrap().to_rgba8();

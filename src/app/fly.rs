@@ -31,6 +31,9 @@ pub struct FlyOptions {
     pub trees: Option<TreeMode>,
     /// Continue the interrupted run whose `budget.json` is in `out_dir` (see [`fly`]).
     pub resume: bool,
+    /// Fly the flythrough over and over: frame k shows its frame k mod its length, for
+    /// `frames` frames in all (a soak of the renderer's memory and steadiness).
+    pub looped: bool,
     /// Set (by a SIGINT or SIGTERM handler) to stop after the frame in flight.
     pub stop: Option<Arc<AtomicBool>>,
 }
@@ -177,9 +180,15 @@ impl<'a> Flight<'a> {
     /// Renders frame `k`, waits for it, and measures it against `budget_ms`. The colour is
     /// copied for [`Flight::image`].
     pub fn frame(&mut self, k: u64) -> MeasuredFrame {
+        self.frame_showing(k, k)
+    }
+
+    /// Renders frame `k` of a run as the flythrough's frame `shown` (a looped flight shows its
+    /// frames again), as [`Flight::frame`] does.
+    pub fn frame_showing(&mut self, k: u64, shown: u64) -> MeasuredFrame {
         let (device, queue) = (&self.ctx.device, &self.ctx.queue);
         let start = Instant::now();
-        let input = self.scene.frame_input(k);
+        let input = self.scene.frame_input(shown);
         let mut encoder = device.create_command_encoder(&Default::default());
         if let Some(t) = self.timer.as_mut() {
             t.begin_frame();
@@ -207,6 +216,7 @@ impl<'a> Flight<'a> {
             trees_drawn: stats.trees_drawn,
             terrain_triangles: stats.terrain.triangles,
             over_budget: wall_ms > budget_ms,
+            rss_mib: crate::budget::resident_memory_mib(),
         };
         MeasuredFrame { record, stats, counts }
     }
@@ -241,7 +251,12 @@ impl<'a> Flight<'a> {
 pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetReport, FlyError> {
     std::fs::create_dir_all(&opts.out_dir).map_err(write_err(&opts.out_dir))?;
     let size = opts.size.unwrap_or(scene.render.size);
-    let frame_count = opts.frames.map_or(scene.frame_count, |n| n.min(scene.frame_count));
+    let frame_count = match opts.frames {
+        Some(n) if opts.looped => n,
+        Some(n) => n.min(scene.frame_count),
+        None => scene.frame_count,
+    };
+    let shown = |k: u64| if opts.looped { k % scene.frame_count.max(1) } else { k };
     let budget_ms = scene.render.budget_ms;
     let mut flight = Flight::new(ctx, scene, lightfields, size, opts.trees, false);
     let done = if opts.resume { interrupted_run(&opts.out_dir, scene, size, flight.trees_mode_name())?.frames } else { Vec::new() };
@@ -266,7 +281,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
             interrupted = true;
             break;
         }
-        let measured = flight.frame(k).record;
+        let measured = flight.frame_showing(k, shown(k)).record;
         let path = opts.out_dir.join(format!("frame_{k:05}.png"));
         if let Some(record) = done.next() {
             // Rendered again for the state it leaves; written only where the first run's

@@ -43,6 +43,11 @@ pub struct FrameRecord {
     pub terrain_triangles: u64,
     /// Whether `wall_ms` exceeded the budget.
     pub over_budget: bool,
+    /// The process's resident memory after the frame, MiB (Linux: VmRSS; on lavapipe it holds
+    /// the GPU's memory too); absent elsewhere. A flight's memory is bounded when this stops
+    /// growing once every part of the flight has been seen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rss_mib: Option<f64>,
 }
 
 impl FrameRecord {
@@ -81,12 +86,22 @@ pub struct Summary {
     pub trees_drawn_max: u64,
 }
 
-/// The process's peak resident set size in MiB, from /proc/self/status (Linux only).
-pub fn peak_memory_mib() -> Option<f64> {
+/// A size line of /proc/self/status (`VmHWM`, `VmRSS`) in MiB (Linux only).
+fn status_mib(key: &str) -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = status.lines().find(|l| l.starts_with(key))?;
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib / 1024.0)
+}
+
+/// The process's peak resident set size in MiB, from /proc/self/status (Linux only).
+pub fn peak_memory_mib() -> Option<f64> {
+    status_mib("VmHWM:")
+}
+
+/// The process's resident set size now, MiB (Linux only).
+pub fn resident_memory_mib() -> Option<f64> {
+    status_mib("VmRSS:")
 }
 
 /// Nearest-rank percentile `p` (0–100] of sorted values; 0 for none.
@@ -190,6 +205,7 @@ mod tests {
             trees_drawn: 0,
             terrain_triangles: 0,
             over_budget: wall_ms > budget,
+            rss_mib: None,
         }
     }
 
