@@ -34,6 +34,9 @@ pub enum ModelError {
 /// (the first diffuse texture of the file serves all its textured materials).
 pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, ModelError> {
     let unreadable = |p: &Path, e: &dyn std::fmt::Display| ModelError::Unreadable { path: p.to_owned(), message: e.to_string() };
+    for mtl in companion_files(path).iter().filter(|f| f.extension().is_some_and(|e| e.eq_ignore_ascii_case("mtl"))) {
+        check_material_colours(mtl)?;
+    }
     let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
     let (models, materials) = tobj::load_obj(path, &options).map_err(|e| unreadable(path, &e))?;
     // A missing MTL is not fatal: the faces take the species' colour.
@@ -55,7 +58,12 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
         let m = &model.mesh;
         let material = m.material_id.and_then(|i| materials.get(i));
         let albedo = material.and_then(|mat| mat.diffuse).map_or(color, Vec3::from);
-        let textured = texture.is_some() && material.is_some_and(|mat| mat.diffuse_texture.is_some()) && !m.texcoords.is_empty();
+        let vertices = m.positions.len() / 3;
+        // A texture coordinate per vertex, or none: a damaged file can hold fewer.
+        let textured = texture.is_some() && material.is_some_and(|mat| mat.diffuse_texture.is_some()) && m.texcoords.len() >= 2 * vertices;
+        if let Some(&bad) = m.indices.iter().find(|&&i| i as usize >= vertices) {
+            return Err(unreadable(path, &format!("a face of `{}` refers to vertex {} of its {vertices}", model.name, bad + 1)));
+        }
         let base = mesh.vertices.len() as u32;
         for (k, p) in m.positions.chunks_exact(3).enumerate() {
             let p = match up {
@@ -73,6 +81,26 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
     let mut model = mesh.finish(texture);
     model.normalize();
     Ok(model)
+}
+
+/// Checks that every colour of an MTL file (`Ka`, `Kd`, `Ks`, `Ke`) has three numbers. tobj
+/// 4.0 panics on one with fewer (it unwraps the three it takes), so a damaged material file
+/// is refused here first, by its line. A file that cannot be read is left to tobj.
+fn check_material_colours(mtl: &Path) -> Result<(), ModelError> {
+    let Ok(bytes) = std::fs::read(mtl) else {
+        return Ok(());
+    };
+    for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let line = String::from_utf8_lossy(line);
+        let mut words = line.split_whitespace();
+        if let Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next() {
+            let numbers = words.take(3).filter(|w| w.parse::<f32>().is_ok()).count();
+            if numbers < 3 {
+                return Err(ModelError::Unreadable { path: mtl.to_owned(), message: format!("line {}: `{key}` needs three numbers (r g b)", k + 1) });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The files an OBJ draws on besides itself: its material libraries (`mtllib`) and their
@@ -131,6 +159,28 @@ mod tests {
         let textured: Vec<_> = m.vertices.iter().filter(|v| v.textured > 0.5).collect();
         assert!(!textured.is_empty() && textured.iter().all(|v| v.albedo == [0.5, 0.8, 0.2]));
         assert!(m.vertices.iter().any(|v| v.textured < 0.5 && v.albedo == [0.3, 0.2, 0.1]));
+    }
+
+    #[test]
+    fn damaged_files_are_errors_not_panics() {
+        let dir = std::env::temp_dir().join(format!("sylva-obj-damaged-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        image::RgbaImage::from_pixel(2, 2, image::Rgba([10, 200, 30, 255])).save(dir.join("leaf.png")).unwrap();
+        let load = |mtl: &str, obj: &str| {
+            std::fs::write(dir.join("t.mtl"), mtl).unwrap();
+            std::fs::write(dir.join("t.obj"), obj).unwrap();
+            load_obj(&dir.join("t.obj"), UpAxis::Z, Vec3::ONE).map(|m| m.triangle_count()).map_err(|e| e.to_string())
+        };
+        let mtl = "newmtl leaf\nKd 0.5 0.8 0.2\nmap_Kd leaf.png\n";
+        let faces = "usemtl leaf\nf 1/1 2/2 3/3\n";
+        assert_eq!(load(mtl, &format!("mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 0 1\nvt 0 0\nvt 1 0\nvt 0 1\n{faces}")), Ok(1));
+        // A colour cut short (tobj would unwrap it), named by its line.
+        let e = load("newmtl leaf\nKd 0.5\n", "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 0 1\nusemtl leaf\nf 1 2 3\n").unwrap_err();
+        assert!(e.contains("t.mtl") && e.contains("line 2: `Kd` needs three numbers"), "{e}");
+        // Fewer texture coordinates than vertices: drawn untextured, not read past their end.
+        let mixed = "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 0 1\nv 0 1 1\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl leaf\nf 1/1 2/2 3/3\nf 1 3 4\n";
+        assert!(load(mtl, mixed).is_ok_and(|n| n == 2) || load(mtl, mixed).is_err(), "{:?}", load(mtl, mixed));
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
