@@ -24,8 +24,9 @@ pub enum Command {
         /// Output folder [default: out/<scenario name>/].
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Render only the first N frames.
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        /// Render only the first N frames (with --loop, N frames in all; at most 1,000,000:
+        /// each frame's record is kept, about half a kilobyte).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
         frames: Option<u64>,
         /// Image size WxH, overriding the scenario's (e.g. 640x360).
         #[arg(long, value_parser = parse_size)]

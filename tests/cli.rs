@@ -70,6 +70,7 @@ fn bad_flags_exit_2() {
     for args in [
         vec!["fly", "scenarios/demo.ron", "--size", "100000x10"],
         vec!["fly", "scenarios/demo.ron", "--frames", "0"],
+        vec!["fly", "scenarios/demo.ron", "--loop", "--frames", "1000001"],
         vec!["sun", "--lat", "NaN", "--lon", "0", "--utc", "2026-06-21T17:00:00Z"],
         vec!["sun", "--lat", "10", "--lon", "0", "--utc", "noon"],
     ] {

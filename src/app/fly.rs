@@ -268,7 +268,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut frames = Vec::with_capacity(frame_count as usize);
+    let mut frames = Vec::with_capacity(frame_count.min(scene.frame_count) as usize);
     // The recording starts with the first view's forest whole, as a simulator's start-up
     // would: the per-frame limit on new tiles keeps a flight free of hitches, but a first
     // frame made under it would show only the nearest 64 tiles.
