@@ -34,18 +34,31 @@ pub enum ModelError {
 /// (the first diffuse texture of the file serves all its textured materials).
 pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, ModelError> {
     let unreadable = |p: &Path, e: &dyn std::fmt::Display| ModelError::Unreadable { path: p.to_owned(), message: e.to_string() };
-    for mtl in companion_files(path).iter().filter(|f| f.extension().is_some_and(|e| e.eq_ignore_ascii_case("mtl"))) {
-        check_material_colours(mtl)?;
-    }
     let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-    let (models, materials) = tobj::load_obj(path, &options).map_err(|e| unreadable(path, &e))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    // Material libraries are read here, as tobj's own loader would read them (against the
+    // OBJ's folder), so that a damaged one is refused by its line before tobj parses it.
+    let damaged = std::cell::RefCell::new(None);
+    let load_mtl = |name: &Path| {
+        let file = dir.join(name);
+        let bytes = std::fs::read(&file).map_err(|_| tobj::LoadError::OpenFileFailed)?;
+        if let Err(e) = check_material_colours(&file, &bytes) {
+            *damaged.borrow_mut() = Some(e);
+            return Err(tobj::LoadError::MaterialParseError);
+        }
+        tobj::load_mtl_buf(&mut bytes.as_slice())
+    };
+    let obj = std::fs::File::open(path).map_err(|e| unreadable(path, &e))?;
+    let (models, materials) = tobj::load_obj_buf(&mut std::io::BufReader::new(obj), &options, load_mtl).map_err(|e| unreadable(path, &e))?;
+    if let Some(e) = damaged.into_inner() {
+        return Err(e);
+    }
     // A missing MTL is not fatal: the faces take the species' colour.
     let materials = materials.unwrap_or_default();
     let triangles: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
     if triangles == 0 || triangles > MAX_TRIANGLES {
         return Err(ModelError::TriangleCount { path: path.to_owned(), triangles });
     }
-    let dir = path.parent().unwrap_or(Path::new("."));
     let mut texture = None;
     for m in &materials {
         if let Some(name) = m.diffuse_texture.as_deref().filter(|_| texture.is_none()) {
@@ -83,13 +96,10 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
     Ok(model)
 }
 
-/// Checks that every colour of an MTL file (`Ka`, `Kd`, `Ks`, `Ke`) has three numbers. tobj
-/// 4.0 panics on one with fewer (it unwraps the three it takes), so a damaged material file
-/// is refused here first, by its line. A file that cannot be read is left to tobj.
-fn check_material_colours(mtl: &Path) -> Result<(), ModelError> {
-    let Ok(bytes) = std::fs::read(mtl) else {
-        return Ok(());
-    };
+/// Checks that every colour of the MTL file `mtl` (its `bytes`: `Ka`, `Kd`, `Ks`, `Ke`) has
+/// three numbers. tobj 4.0 panics on one with fewer (it unwraps the three it takes), so a
+/// damaged material file is refused here first, by its line.
+fn check_material_colours(mtl: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
         let line = String::from_utf8_lossy(line);
         let mut words = line.split_whitespace();
