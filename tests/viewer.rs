@@ -172,3 +172,53 @@ fn the_viewer_reloads_scenario_and_shaders_and_keeps_running() {
     assert!(status.success(), "exit {status}; stdout:\n{}", log.join("\n"));
     assert!(log.iter().any(|l| l.starts_with("viewer: ")), "{}", log.join("\n"));
 }
+
+/// The process's resident memory, KiB (Linux: VmRSS of /proc/PID/status).
+fn resident_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// A soak of the viewer with reloads: 60 s of frames (thousands at 160×90) while the scenario
+/// is saved every second, cycling a sun edit, a density edit (a new scatter) and a species
+/// edit (a bake, or the cache's light field), 50 reloads or so. After 20 s, when every kind of
+/// reload and every species variant has been seen, resident memory grows by under 1 %.
+#[test]
+fn the_viewer_holds_its_memory_through_a_minute_of_frames_and_reloads() {
+    let x = Xvfb::start();
+    let dir = scratch("soak");
+    let scenario = dir.join("scene.ron");
+    let original = std::fs::read_to_string(&scenario).unwrap();
+    let mut child = view(&x, &dir, &["--size", "160x90", "--exit-after", "60", "--no-vsync", "--no-shader-reload", "--no-panel"]);
+    let pid = child.id();
+    let lines = lines_of(&mut child);
+    let mut log = Vec::new();
+    expect(&lines, &mut log, "adapter: ");
+    let start = Instant::now();
+    let (mut samples, mut saves) = (Vec::new(), 0u32);
+    while start.elapsed() < Duration::from_secs(58) && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(500));
+        if let Some(kib) = resident_kib(pid) {
+            samples.push((start.elapsed().as_secs_f64(), kib));
+        }
+        if samples.len() % 2 == 0 {
+            saves += 1;
+            let text = match saves % 3 {
+                0 => original.replace("09:00:00Z", &format!("{:02}:00:00Z", 8 + saves % 9)),
+                1 => original.replace("density_per_ha: 6.0", &format!("density_per_ha: {}.0", 3 + saves % 5)),
+                _ => original.replace("seed: 11", &format!("seed: {}", 11 + saves % 3)),
+            };
+            std::fs::write(&scenario, text).unwrap();
+        }
+    }
+    let status = finish(child, &mut log, &lines);
+    assert!(status.success(), "exit {status}; stdout:\n{}", log.join("\n"));
+    let reloads = log.iter().filter(|l| l.starts_with("scenario reload ok")).count();
+    let summary = log.iter().find(|l| l.starts_with("viewer: ")).unwrap_or_else(|| panic!("no summary in\n{}", log.join("\n")));
+    let frames: u64 = summary["viewer: ".len()..].split(' ').next().unwrap().parse().unwrap();
+    assert!(reloads >= 30 && frames >= 1000, "{reloads} reloads, {frames} frames: {summary}");
+    let settled = samples.iter().find(|s| s.0 >= 20.0).expect("samples after 20 s").1;
+    let most = samples.iter().filter(|s| s.0 >= 20.0).map(|s| s.1).max().unwrap();
+    eprintln!("{frames} frames, {reloads} reloads: {settled} KiB at 20 s, at most {most} KiB after");
+    assert!((most as f64) < settled as f64 * 1.01, "resident memory grew from {settled} KiB (20 s) to {most} KiB");
+}

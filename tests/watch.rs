@@ -188,3 +188,115 @@ fn a_scenario_broken_from_the_start_exits_2() {
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("scene.ron:1:"));
 }
+
+/// The next reload lines until the watcher has been quiet for `quiet` (at most two minutes).
+fn reloads_until_quiet(w: &mut Watcher, quiet: Duration) -> Vec<String> {
+    let (mut seen, deadline) = (Vec::new(), Instant::now() + Duration::from_secs(120));
+    while Instant::now() < deadline {
+        match w.lines.recv_timeout(quiet) {
+            Ok(line) => {
+                w.log.push(line.clone());
+                if line.starts_with("reload ") {
+                    seen.push(line);
+                }
+            }
+            Err(RecvTimeoutError::Timeout) => return seen,
+            Err(RecvTimeoutError::Disconnected) => panic!("sylva watch exited; log:\n{}", w.log.join("\n")),
+        }
+    }
+    panic!("the watcher never went quiet; log:\n{}", w.log.join("\n"))
+}
+
+/// 320 random saves while `sylva watch` runs: edits in place and by rename, the file deleted
+/// and written back, cut short, mistyped, the heightmap rewritten or cut short, and saves that
+/// land while a changed species bakes, 0–40 ms apart. The watcher lives through all of them,
+/// and after a last valid save its preview is byte for byte a fresh watcher's of the same
+/// files (with a cache of its own, so that its light field is baked afresh too).
+#[test]
+fn three_hundred_random_saves_leave_the_watcher_alive_and_the_last_save_drawn() {
+    use rand::{Rng, SeedableRng};
+    let dir = scratch("torture");
+    let scenario = dir.join("scene.ron");
+    let original = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/watch.ron")).unwrap();
+    std::fs::write(&scenario, &original).unwrap();
+    let ground = dir.join("ground.png");
+    write_heightmap(&ground, 1.0);
+    let mut w = Watcher::start(&dir);
+    w.expect("watching ");
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    // A valid variant of the scenario: sun time, density and species seed drawn at random.
+    let variant = |rng: &mut rand_pcg::Pcg64| {
+        original
+            .replace("09:00:00Z", &format!("{:02}:{:02}:00Z", rng.random_range(7..18), rng.random_range(0..60)))
+            .replace("density_per_ha: 6.0", &format!("density_per_ha: {:.1}", rng.random_range(1.0..30.0)))
+            .replace("seed: 11", &format!("seed: {}", rng.random_range(11..15)))
+    };
+    let mut kinds = [0usize; 8];
+    for _ in 0..320 {
+        let kind = rng.random_range(0..8);
+        kinds[kind] += 1;
+        match kind {
+            0 => std::fs::write(&scenario, variant(&mut rng)).unwrap(),
+            1 => {
+                let tmp = dir.join(".scene.ron.swp");
+                std::fs::write(&tmp, variant(&mut rng)).unwrap();
+                std::fs::rename(&tmp, &scenario).unwrap();
+            }
+            2 => {
+                let text = variant(&mut rng);
+                std::fs::write(&scenario, &text.as_bytes()[..rng.random_range(0..text.len())]).unwrap();
+            }
+            3 => {
+                let _ = std::fs::remove_file(&scenario);
+                std::thread::sleep(Duration::from_millis(rng.random_range(0..150)));
+                std::fs::write(&scenario, variant(&mut rng)).unwrap();
+            }
+            4 => {
+                let mut bytes = variant(&mut rng).into_bytes();
+                let at = rng.random_range(0..bytes.len());
+                bytes[at] = b"(),:\"x9-"[rng.random_range(0..8)];
+                std::fs::write(&scenario, bytes).unwrap();
+            }
+            5 => write_heightmap(&ground, rng.random_range(0.1..1.0)),
+            6 => {
+                let bytes = std::fs::read(&ground).unwrap();
+                std::fs::write(&ground, &bytes[..rng.random_range(0..bytes.len().max(1)).min(bytes.len())]).unwrap();
+            }
+            _ => {
+                // A species change starts a bake; the next save lands during it.
+                let text = variant(&mut rng);
+                std::fs::write(&scenario, text.replace("seed: 1", "seed: 2")).unwrap();
+                std::thread::sleep(Duration::from_millis(rng.random_range(110..200)));
+                std::fs::write(&scenario, variant(&mut rng)).unwrap();
+            }
+        }
+        std::thread::sleep(Duration::from_millis(rng.random_range(0..40)));
+        assert!(w.alive(), "the watcher died; log:\n{}", w.log.join("\n"));
+    }
+    assert!(kinds.iter().all(|&k| k > 20), "every kind of save was made: {kinds:?}");
+    // The last save: valid scenario and heightmap.
+    let last = original.replace("09:00:00Z", "15:10:00Z").replace("density_per_ha: 6.0", "density_per_ha: 21.0").replace("seed: 11", "seed: 13");
+    write_heightmap(&ground, 0.6);
+    std::fs::write(&scenario, &last).unwrap();
+    let during = reloads_until_quiet(&mut w, Duration::from_secs(4));
+    let final_line = during.last().unwrap_or_else(|| panic!("no reload after the last save; log:\n{}", w.log.join("\n")));
+    assert!(final_line.contains(" ok"), "the last save reloads: {final_line}");
+    assert!(w.alive());
+    let failed = w.log.iter().filter(|l| l.contains(" failed, keeping the last good scene")).count();
+    let ok = w.log.iter().filter(|l| l.starts_with("reload ") && l.contains(" ok")).count();
+    eprintln!("320 saves {kinds:?}: {ok} reloads ok, {failed} failed and kept the last good scene");
+    assert!(failed > 20 && ok > 20, "{ok} ok, {failed} failed");
+    let watched = preview(&dir);
+    drop(w);
+
+    let out = Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(["watch", "scene.ron", "--out", "fresh", "--exit-after", "0.001"])
+        .current_dir(&dir)
+        .env("SYLVA_CACHE", dir.join("fresh-cache"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let fresh = image::open(dir.join("fresh/preview.png")).unwrap().to_rgba8().into_raw();
+    assert!(watched == fresh, "after the last save the watcher draws what a fresh build of the same files draws");
+    let _ = std::fs::remove_dir_all(&dir);
+}
