@@ -3,6 +3,7 @@
 //! Data flows one way: a [`scenario::Scenario`] (RON, validated) becomes a [`scene::Scene`]
 //! (loaded terrain, sun and camera paths), from which the [`render::Renderer`] draws frames
 //! described by a [`render::FrameInput`], on a device the host owns.
+#![warn(missing_docs)]
 
 pub mod app;
 pub mod bench;

@@ -69,7 +69,7 @@ impl Changes {
     }
 
     /// What is rebuilt, in words, for the log: "uniforms", "camera path", "terrain",
-    /// "scatter", "placed trees", "bake <species>", "all species".
+    /// "scatter", "placed trees", "bake `<species>`", "all species".
     pub fn rebuilt(&self, new: &Scenario) -> Vec<String> {
         let mut out = Vec::new();
         if self.sun || self.settings {

@@ -118,7 +118,16 @@ pub fn solar_position(lat_deg: f64, lon_deg: f64, utc: OffsetDateTime) -> SunPos
 #[derive(Debug, Clone, PartialEq)]
 pub enum SunPath {
     /// A place on Earth and the UTC time at simulation time 0.
-    Geographic { lat_deg: f64, lon_deg: f64, start: OffsetDateTime, time_scale: f64 },
+    Geographic {
+        /// Latitude, degrees north.
+        lat_deg: f64,
+        /// Longitude, degrees east.
+        lon_deg: f64,
+        /// UTC time at simulation time 0.
+        start: OffsetDateTime,
+        /// Sun seconds per simulation second.
+        time_scale: f64,
+    },
     /// Explicit keyframes, sorted by time (the scenario guarantees at least one).
     Keyframes(Vec<SunKeyframe>),
 }

@@ -31,8 +31,9 @@ pub fn channel_of(species: usize) -> usize {
 /// The scattered forest's density over the terrain, texel by texel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CoverageMap {
-    /// Texels east and north.
+    /// Texels east.
     pub width: usize,
+    /// Texels north.
     pub height: usize,
     /// World position of the map's south-west corner (the heightmap's), metres.
     pub origin: DVec2,

@@ -14,23 +14,42 @@ pub const NEAR_M: f64 = 0.5;
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct FrameUniforms {
+    /// Camera-relative world to clip space (reversed Z).
     pub view_proj: [[f32; 4]; 4],
+    /// Its inverse: clip space back to camera-relative world.
     pub inv_view_proj: [[f32; 4]; 4],
+    /// Unit direction towards the sun (xyz).
     pub sun_dir: [f32; 4],
+    /// Sun irradiance on a surface facing it, after the atmosphere (rgb).
     pub sun_irradiance: [f32; 4],
+    /// Sky irradiance on a horizontal surface (rgb).
     pub sky_irradiance: [f32; 4],
+    /// Sky radiance at the zenith (rgb).
     pub sky_zenith: [f32; 4],
+    /// Sky radiance at the horizon (rgb).
     pub sky_horizon: [f32; 4],
+    /// The camera's world height, metres.
     pub camera_z: f32,
+    /// Exposure applied before tone mapping.
     pub exposure: f32,
+    /// Haze extinction per metre (Koschmieder, from the visibility).
     pub haze_per_m: f32,
+    /// Simulation time, seconds.
     pub sim_time_s: f32,
+    /// The trees' light: τ and the hot spot's two parameters (see `scenario::TreeLightDesc`).
     pub tree_light: [f32; 4],
+    /// The near shadow map's projection.
     pub shadow_view_proj: [[f32; 4]; 4],
+    /// The far shadow map's projection.
     pub shadow_far_view_proj: [[f32; 4]; 4],
+    /// 1 with shadows on, the near map's depth bias, 1 / the map's side in texels, the far map's bias.
     pub shadow: [f32; 4],
+    /// The texture layer each cascade samples (near, far); −1 with shadows off.
     pub shadow_layers: [f32; 4],
+    /// Where the near map is sampled: its centre in map coordinates, and the half sides where it
+    /// starts to fade to the far map and where it ends.
     pub shadow_near_region: [f32; 4],
+    /// The same for the far map, fading to no shadow.
     pub shadow_far_region: [f32; 4],
     /// The picture's top left pixel in the target (its viewport's): dithers are fixed to the
     /// picture, so a view in a viewport is the picture it is alone.

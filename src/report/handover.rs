@@ -34,14 +34,17 @@ const FOV_Y_DEG: f64 = 55.0;
 pub struct Ring {
     /// Where it starts, metres from the eye.
     pub from_m: f64,
+    /// Pixels of ground in the ring.
     pub pixels: usize,
-    /// Mean luminance of the scene and of the canopy-only picture.
+    /// Mean luminance of the scene.
     pub scene: f64,
+    /// Mean luminance of the canopy-only picture.
     pub canopy: f64,
-    /// The share of the scene's pixels that trees cover, and the mean luminance of those and
-    /// of the rest (NaN where there are none).
+    /// The share of the scene's pixels that trees cover.
     pub tree_share: f64,
+    /// Mean luminance of the tree pixels (NaN where there are none).
     pub tree: f64,
+    /// Mean luminance of the other pixels, the floor between the trees (NaN where none).
     pub floor: f64,
 }
 
