@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
+use sylva::budget::FrameSelection;
 use sylva::scenario::{self, TreeMode};
 
 #[derive(Parser)]
@@ -10,6 +11,21 @@ use sylva::scenario::{self, TreeMode};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+}
+
+/// What `sylva budget` does.
+#[derive(Subcommand)]
+pub enum BudgetAction {
+    /// Merge parts into DIR/budget.json and DIR/frames.jsonl: the parts' budget-A-B.json files,
+    /// or folders holding them; they must cover the flythrough from frame 0 without gaps.
+    Merge {
+        /// Part budget files, or folders of them.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// Output folder [default: the first part's folder].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -24,10 +40,17 @@ pub enum Command {
         /// Output folder [default: out/<scenario name>/].
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Render only the first N frames (with --loop, N frames in all; at most 1,000,000:
-        /// each frame's record is kept, about half a kilobyte).
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
-        frames: Option<u64>,
+        /// Render only the first N frames (with --loop, N frames in all; at most 1,000,000),
+        /// or with A..B frames A to B − 1 (a part: budget-A-B.json, see `sylva budget merge`).
+        #[arg(long, value_parser = FrameSelection::parse_frames)]
+        frames: Option<FrameSelection>,
+        /// Render the I-th (from 0) of N contiguous parts of the flythrough, e.g. 2/3.
+        #[arg(long, value_parser = FrameSelection::parse_shard, conflicts_with_all = ["frames", "looped"])]
+        shard: Option<FrameSelection>,
+        /// Take --shard from the batch system: SLURM_ARRAY_TASK_ID of SLURM_ARRAY_TASK_COUNT (a
+        /// Slurm job array), or JOB_COMPLETION_INDEX of JOB_COMPLETIONS (a Kubernetes Indexed Job).
+        #[arg(long, conflicts_with_all = ["frames", "shard", "looped"])]
+        shard_from_env: bool,
         /// Image size WxH, overriding the scenario's (e.g. 640x360).
         #[arg(long, value_parser = parse_size)]
         size: Option<(u32, u32)>,
@@ -52,6 +75,11 @@ pub enum Command {
         /// resident memory is in budget.json).
         #[arg(long = "loop")]
         looped: bool,
+    },
+    /// Join the budgets of a recording's parts (`fly --shard`, `--frames A..B`) into one.
+    Budget {
+        #[command(subcommand)]
+        action: BudgetAction,
     },
     /// Bake the light fields of the scenario's species into the cache (skipped when cached).
     Bake {

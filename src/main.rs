@@ -8,7 +8,7 @@ mod cli;
 
 use anyhow::Context;
 use clap::Parser;
-use cli::{Cli, Command, ReportKind};
+use cli::{BudgetAction, Cli, Command, ReportKind};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use sylva::app::bake::{cook_scene, default_cache_dir};
@@ -28,15 +28,16 @@ fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
 }
 
 /// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
-/// need, through the cache: what every flythrough host starts with.
+/// need, through the cache: what every flythrough host starts with. `out_dir_for` checks the
+/// run's flags against the scene and names its output folder, before the GPU starts.
 fn open_flight(
     scenario: &Path,
     adapter: Option<&str>,
     cache: Option<PathBuf>,
-    out_dir_for: impl FnOnce(&Scene) -> PathBuf,
+    out_dir_for: impl FnOnce(&Scene) -> anyhow::Result<PathBuf>,
 ) -> anyhow::Result<(Scene, gpu::GpuContext, Vec<sylva::lightfield::LightFieldBake>, PathBuf)> {
     let (_, scene) = load_scene(scenario)?;
-    let out_dir = out_dir_for(&scene);
+    let out_dir = out_dir_for(&scene)?;
     writable_dir(&out_dir)?;
     let ctx = gpu::create_headless(adapter)?;
     println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
@@ -67,10 +68,23 @@ pub fn writable_dir(dir: &Path) -> Result<(), InputError> {
 fn run(cli: Cli) -> anyhow::Result<u8> {
     match cli.command {
         Command::Bench(args) => return bench_command::run(args),
-        Command::Fly { scenario, out, frames, size, no_png, adapter, trees, cache, resume, looped } => {
+        Command::Fly { scenario, out, frames, shard, shard_from_env, size, no_png, adapter, trees, cache, resume, looped } => {
             let resuming = resume.is_some();
+            if looped && matches!(frames, Some(sylva::budget::FrameSelection::Range(..))) {
+                return Err(InputError("--loop flies N frames in all (--frames N), not a range".into()).into());
+            }
+            let from_env = shard_from_env.then(|| sylva::budget::FrameSelection::from_env(|k| std::env::var(k).ok())).transpose().map_err(InputError)?;
+            let frames = from_env.or(shard).or(frames);
             let out = resume.or(out);
-            let (scene, ctx, lightfields, out_dir) = open_flight(&scenario, adapter.as_deref(), cache, |s| out.unwrap_or_else(|| Path::new("out").join(&s.name)))?;
+            let (scene, ctx, lightfields, out_dir) = open_flight(&scenario, adapter.as_deref(), cache, |s| {
+                // Checked before the GPU starts: a range past the flythrough's end is a wrong flag.
+                if let Some(sylva::budget::FrameSelection::Range(a, _)) = frames
+                    && a >= s.frame_count
+                {
+                    return Err(InputError(format!("--frames {a}..: the flythrough has {total} frames (0..{total})", total = s.frame_count)).into());
+                }
+                Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name)))
+            })?;
             // SIGINT or SIGTERM: the frame in flight is finished and budget.json written.
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             let flag = stop.clone();
@@ -80,16 +94,27 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees, resume: resuming, looped, stop: Some(stop) };
             let report = fly(&ctx, &scene, &lightfields, &opts).context("flythrough failed")?;
             println!("{}", report.summary_text());
-            println!("wrote {} frames and budget.json to {}", if no_png { 0 } else { report.frames.len() }, out_dir.display());
+            let [first, end] = report.frame_range.unwrap_or_default();
+            let part = frames.is_some_and(sylva::budget::FrameSelection::is_part).then_some((first, end));
+            let (budget, log) = sylva::budget::shard::run_files(&out_dir, part);
+            println!("wrote {} frames (frames {first}..{end}), {} and {}", if no_png { 0 } else { report.summary.frames }, log.display(), budget.display());
             if report.interrupted {
                 println!(
-                    "interrupted after {} frames; continue with: sylva fly {} --resume {} (and the same --frames, --size and --trees)",
-                    report.frames.len(),
+                    "interrupted after {} frames; continue with: sylva fly {} --resume {} (and the same --frames or --shard, --size and --trees)",
+                    report.summary.frames,
                     scenario.display(),
                     out_dir.display()
                 );
                 return Ok(INTERRUPTED_EXIT);
             }
+        }
+        Command::Budget { action: BudgetAction::Merge { parts, out } } => {
+            let report = sylva::budget::shard::merge(&parts).map_err(|e| InputError(e.to_string()))?;
+            let dir = out.unwrap_or_else(|| parts[0].parent().filter(|_| parts[0].is_file()).map_or_else(|| parts[0].clone(), Path::to_owned));
+            std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+            sylva::app::fly::write_merged(&dir, &report).with_context(|| dir.display().to_string())?;
+            println!("{}", report.header.summary_text());
+            println!("merged {} parts, frames 0..{}, into {}", report.header.merged_from.len(), report.frames.len(), dir.join("budget.json").display());
         }
         Command::Bake { scenario, cache, adapter } => {
             let (_, scene) = load_scene(&scenario)?;
@@ -124,7 +149,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
         }
         Command::Report { kind: ReportKind::AgainstGeometry { scenario, out, frames, size, trees, cache, adapter } } => {
             let (scene, ctx, lightfields, out_dir) =
-                open_flight(&scenario, adapter.as_deref(), cache, |s| out.unwrap_or_else(|| Path::new("out").join(&s.name).join("against-geometry")))?;
+                open_flight(&scenario, adapter.as_deref(), cache, |s| Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name).join("against-geometry"))))?;
             if !scene.draws_trees() {
                 return Err(anyhow::Error::new(InputError(format!("{}: the scenario draws no trees to measure", scenario.display()))));
             }
@@ -207,19 +232,22 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             };
             sylva::app::watch::watch(&ctx, &scenario, &opts)?;
         }
-        Command::Check { scenario } => {
-            let (scenario, scene) = load_scene(&scenario)?;
+        Command::Check { scenario: path } => {
+            // Parsed, validated, its files' headers read and its work estimated: no mesh is
+            // generated and no image decoded, so that any scenario is answered at once.
+            let (scenario, estimate) = scenario::load_estimated(&path)?;
             println!("{}", scenario.summary());
-            let hm = &scene.terrain.heightmap;
-            let (lo, hi) = hm.height_bounds();
-            println!(
-                "  heightmap {}×{} samples, {:.1} × {:.1} m apart, heights {lo:.1}..{hi:.1} m, {} chunks",
-                hm.width,
-                hm.height,
-                hm.spacing.x,
-                hm.spacing.y,
-                scene.terrain.chunks.chunks_x * scene.terrain.chunks.chunks_y
-            );
+            if let Some((w, h)) = estimate.heightmap {
+                let t = &scenario.terrain;
+                let cells = |samples: u32| (samples.max(2) - 1).div_ceil(t.chunk_cells).max(1);
+                println!(
+                    "  heightmap {w}×{h} samples, {:.1} × {:.1} m apart, {} chunks",
+                    t.size_m.0 / f64::from(w.max(2) - 1),
+                    t.size_m.1 / f64::from(h.max(2) - 1),
+                    cells(w) * cells(h)
+                );
+            }
+            println!("{}", estimate.describe());
             println!("ok");
         }
         Command::Sun { lat, lon, utc } => {

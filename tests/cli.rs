@@ -56,6 +56,60 @@ fn check_accepts_the_demo_and_summarises_it() {
     assert!(text.contains("scenario demo"), "{text}");
     assert!(text.contains("403×344 samples"), "{text}");
     assert!(text.contains("1201 frames"), "{text}");
+    // The estimates, with their limits: the demo's two species and light fields.
+    assert!(text.contains("species oak                7428 triangles [4000000]"), "{text}");
+    assert!(text.contains("all species        32420 triangles [16000000]; bake 181 views"), "{text}");
+    assert!(text.contains("GPU memory         115.5 MiB [4096]: light fields 60.3"), "{text}");
+}
+
+/// The largest scenario `check` accepts, written tightly: 50,000 keyframes, 36 species as
+/// complex as the bakes' limit allows (36 × 299,244 triangles at 181 views), an 8192² heightmap,
+/// an 8192 × 4608 frame, and a forest at the densest (10,000 trees/ha) within 100 m; with `species_over`, one more species,
+/// which tips the bakes' limit.
+fn largest_scenario(dir: &Path, species_over: bool) -> String {
+    let heightmap = dir.join("h8192.png");
+    if !heightmap.exists() {
+        let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(8192, 8192, |x, y| image::Luma([((x ^ y) & 0xff) as u16 * 64]));
+        img.save(&heightmap).unwrap();
+    }
+    let keyframes: Vec<String> = (0..50_000).map(|k| format!("(t:{k},position:({},5,900),look:Angles(heading_deg:0,pitch_deg:-5))", k % 9000)).collect();
+    let count = if species_over { 37 } else { 36 };
+    let species: Vec<String> = (0..count).map(|k| format!("(name:\"s{k}\",height_m:30,model:Procedural((crown:Conifer,branch_levels:4,branches:8,leaves_per_branch:16)))")).collect();
+    format!(
+        "(terrain:(heightmap:{:?},size_m:(9000,9000),height_range_m:(0,500)),sun:Keyframes([(t:0,azimuth_deg:180,elevation_deg:45)]),flythrough:(keyframes:[{}]),render:(size:(8192,4608),forest_distance_m:100),species:[{}],forest:[(species:\"s0\",density_per_ha:10000)])",
+        heightmap.display().to_string(),
+        keyframes.join(","),
+        species.join(",")
+    )
+}
+
+/// `check` answers the largest scenarios, valid or one species over the limit, at once: it
+/// generates no mesh and decodes no image (the figures it prints are estimates). Each must
+/// answer within 5 s (a hang guard; the README quotes the times measured).
+#[test]
+fn check_answers_the_largest_scenarios_at_once_with_estimates() {
+    let dir = tmp("check-largest");
+    std::fs::create_dir_all(&dir).unwrap();
+    for over in [false, true] {
+        let path = dir.join(format!("largest-{over}.ron"));
+        let text = largest_scenario(&dir, over);
+        assert!(text.len() < 4 << 20, "{} bytes", text.len());
+        std::fs::write(&path, &text).unwrap();
+        let start = std::time::Instant::now();
+        let out = sylva(&["check", path.to_str().unwrap()]);
+        let seconds = start.elapsed().as_secs_f64();
+        assert!(seconds < 5.0, "check took {seconds:.2} s");
+        let (stdout, err) = (String::from_utf8_lossy(&out.stdout), stderr(&out));
+        if over {
+            assert_eq!(out.status.code(), Some(2), "{err}");
+            assert!(err.contains("field `species[36].model`") && err.contains("triangle-views"), "{err}");
+        } else {
+            assert!(out.status.success(), "{err}");
+            for line in ["8192×8192 samples", "10772784 triangles", "1949873904 triangle-views", "GPU memory", "terrain 512.0", "frame 1152.0"] {
+                assert!(stdout.contains(line), "expected {line:?} in {stdout}");
+            }
+        }
+    }
 }
 
 #[test]
@@ -71,6 +125,10 @@ fn bad_flags_exit_2() {
         vec!["fly", "scenarios/demo.ron", "--size", "100000x10"],
         vec!["fly", "scenarios/demo.ron", "--frames", "0"],
         vec!["fly", "scenarios/demo.ron", "--loop", "--frames", "1000001"],
+        vec!["fly", "scenarios/demo.ron", "--frames", "1201..1300"],
+        vec!["fly", "scenarios/demo.ron", "--frames", "0..10", "--loop"],
+        vec!["fly", "scenarios/demo.ron", "--shard", "3/3"],
+        vec!["fly", "scenarios/demo.ron", "--shard", "0/3", "--loop"],
         vec!["sun", "--lat", "NaN", "--lon", "0", "--utc", "2026-06-21T17:00:00Z"],
         vec!["sun", "--lat", "10", "--lon", "0", "--utc", "noon"],
     ] {
@@ -263,8 +321,8 @@ fn pngs(out: &Path) -> Vec<PathBuf> {
 }
 
 /// SIGTERM, then SIGINT, each stop a run after the frame in flight with budget.json written
-/// and exit 130, no half-written file left; `--resume` twice gives the uninterrupted run's
-/// frames byte for byte.
+/// and exit 130, no half-written file left; SIGKILL leaves the frame log; `--resume` three
+/// times gives the uninterrupted run's frames byte for byte.
 #[test]
 fn an_interrupted_recording_keeps_its_budget_and_resumes_to_the_same_bytes() {
     let (whole, cut) = (tmp("fly-whole"), tmp("fly-cut"));
@@ -286,13 +344,22 @@ fn an_interrupted_recording_keeps_its_budget_and_resumes_to_the_same_bytes() {
     let o = interrupt_at(spawn_fly(&cut, &["--resume", &cut_s]), &cut, done as u64 + 2, "-INT");
     assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
     let again = budget_of(&cut)["frames"].as_array().unwrap().len();
-    assert!(again > done && again < 40, "{done} then {again}");
+    assert!(again > done && again < 36, "{done} then {again}");
+    // Resumed, and killed outright (no handler runs): budget.json was written marked
+    // interrupted when the run began, and frames.jsonl holds each frame's record as made.
+    let o = interrupt_at(spawn_fly(&cut, &["--resume", &cut_s]), &cut, again as u64 + 2, "-KILL");
+    assert_eq!(o.status.code(), None, "killed by a signal");
+    assert_eq!(budget_of(&cut)["interrupted"], true);
+    let logged = std::fs::read_to_string(cut.join("frames.jsonl")).unwrap().lines().count();
+    assert!(logged > again && logged < 40, "{again} then {logged} records");
     // Resumed to the end: the uninterrupted run's frames, byte for byte.
     let o = spawn_fly(&cut, &["--resume", &cut_s]).wait_with_output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let budget = budget_of(&cut);
     assert_eq!((budget["interrupted"].as_bool(), budget["frames"].as_array().unwrap().len()), (Some(false), 40));
-    assert_eq!(budget["resumed_at_frame"], again as u64);
+    assert_eq!(budget["resumed_at_frame"], logged as u64);
+    assert_eq!(std::fs::read_to_string(cut.join("frames.jsonl")).unwrap().lines().count(), 40);
+    assert!(std::fs::read_dir(&cut).unwrap().all(|e| !e.unwrap().path().to_string_lossy().ends_with(".part")), "the killed run's .part files are gone");
     let (a, b) = (pngs(&whole), pngs(&cut));
     assert_eq!(a.len(), 40);
     assert_eq!(b.len(), 40);
@@ -349,6 +416,33 @@ fn bake_caches_light_fields_and_reports_time_and_memory() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("baked in"));
     assert!(stderr(&o).contains("could not cache the light field of bunny"), "{}", stderr(&o));
+}
+
+/// Two processes baking the same species into one empty cache at once both succeed, and the
+/// entry they leave is whole: a third run loads it.
+#[test]
+fn two_processes_baking_into_one_cache_at_once_leave_a_valid_entry() {
+    let cache = tmp("bake-cache-race");
+    let _ = std::fs::remove_dir_all(&cache);
+    let bake = || {
+        Command::new(env!("CARGO_BIN_EXE_sylva"))
+            .args(["bake", root().join("tests/scenarios/bunny.ron").to_str().unwrap(), "--cache", cache.to_str().unwrap()])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (bake(), bake());
+    for o in [a.wait_with_output().unwrap(), b.wait_with_output().unwrap()] {
+        assert!(o.status.success(), "{}", stderr(&o));
+        // Both find the cache empty (each opens the GPU first) and bake.
+        assert!(String::from_utf8_lossy(&o.stdout).contains("baked in"), "{}", String::from_utf8_lossy(&o.stdout));
+    }
+    let o = sylva(&["bake", root().join("tests/scenarios/bunny.ron").to_str().unwrap(), "--cache", cache.to_str().unwrap()]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("loaded from the cache"), "{}{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(!stderr(&o).contains("corrupt"), "{}", stderr(&o));
+    let left: Vec<_> = std::fs::read_dir(&cache).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left.len(), 1, "one entry and no temporary file: {left:?}");
 }
 
 #[test]
@@ -497,4 +591,97 @@ fn the_shadow_pass_runs_only_while_the_sun_is_up() {
         assert_eq!(passes.contains_key("shadow"), shadow, "{name}: {passes:?}");
         assert!(passes.contains_key("forest") && passes.contains_key("terrain"));
     }
+}
+
+/// A short scenario of its own (61 frames at 128×64 over a sparse wood) in `dir`.
+fn short_scenario(dir: &Path) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let ground = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(33, 33, |_, y| image::Luma([(2000 * y) as u16]));
+    ground.save(dir.join("ground.png")).unwrap();
+    let text = std::fs::read_to_string(root().join("tests/scenarios/watch.ron")).unwrap();
+    let path = dir.join("short.ron");
+    std::fs::write(&path, text.replace("(t: 4.0,", "(t: 1.0,")).unwrap();
+    path
+}
+
+/// Three shards, as a Slurm job array and as a Kubernetes Indexed Job set their variables,
+/// write into one shared folder the frames of a whole run byte for byte; `budget merge` joins
+/// their budgets into the whole run's frames, and says the frames came from several parts.
+#[test]
+fn shards_from_either_batch_system_merge_into_the_whole_run() {
+    let dir = tmp("shards");
+    let _ = std::fs::remove_dir_all(&dir);
+    let scenario = short_scenario(&dir);
+    let fly = |out: &Path, args: &[&str], env: &[(&str, String)]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_sylva"))
+            .arg("fly")
+            .arg(&scenario)
+            .args(["--out", out.to_str().unwrap()])
+            .args(args)
+            .envs(env.iter().map(|(k, v)| (k, v)))
+            .env("SYLVA_CACHE", dir.join("cache"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{args:?} {env:?}: {}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let whole = dir.join("whole");
+    fly(&whole, &[], &[]);
+    let whole_pngs = pngs(&whole);
+    assert_eq!(whole_pngs.len(), 61);
+    let slurm = |i: u64| vec![("SLURM_ARRAY_TASK_ID", (i + 1).to_string()), ("SLURM_ARRAY_TASK_MIN", "1".into()), ("SLURM_ARRAY_TASK_COUNT", "3".into())];
+    let kubernetes = |i: u64| vec![("JOB_COMPLETION_INDEX", i.to_string()), ("JOB_COMPLETIONS", "3".into())];
+    for (engine, env) in [("slurm", &slurm as &dyn Fn(u64) -> Vec<(&'static str, String)>), ("kubernetes", &kubernetes)] {
+        let shared = dir.join(engine);
+        for i in [2, 0, 1] {
+            let said = fly(&shared, &["--shard-from-env"], &env(i));
+            let (a, b) = [(0, 20), (20, 40), (40, 61)][i as usize];
+            assert!(said.contains(&format!("(frames {a}..{b})")) && said.contains(&format!("budget-{a}-{b}.json")), "{said}");
+        }
+        let parts = pngs(&shared);
+        assert_eq!(parts.len(), 61, "{engine}: every frame once");
+        for (x, y) in whole_pngs.iter().zip(&parts) {
+            assert_eq!(x.file_name(), y.file_name());
+            assert!(std::fs::read(x).unwrap() == std::fs::read(y).unwrap(), "{engine}: {} differs from the whole run's", y.display());
+        }
+        let o = sylva(&["budget", "merge", shared.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let said = String::from_utf8_lossy(&o.stdout);
+        assert!(said.contains("merged from 3 parts"), "{said}");
+        let merged = budget_of(&shared);
+        let frames = merged["frames"].as_array().unwrap();
+        assert!(frames.iter().enumerate().all(|(k, f)| f["index"] == k as u64) && frames.len() == 61, "{engine}: frames 0..61 in order");
+        assert_eq!(merged["summary"]["frames"], 61);
+        assert_eq!(merged["merged_from"].as_array().unwrap().len(), 3);
+        assert_eq!(std::fs::read_to_string(shared.join("frames.jsonl")).unwrap().lines().count(), 61);
+    }
+    // Gaps, overlaps and unfinished parts are refused, naming the part.
+    let gap = dir.join("gap");
+    fly(&gap, &["--shard", "0/3"], &[]);
+    fly(&gap, &["--shard", "2/3"], &[]);
+    let o = sylva(&["budget", "merge", gap.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("budget-40-61.json") && stderr(&o).contains("frames 20..40 are missing"), "{}", stderr(&o));
+    fly(&gap, &["--frames", "10..41"], &[]);
+    let o = sylva(&["budget", "merge", gap.to_str().unwrap()]);
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("are in two parts"), "{}", stderr(&o));
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(["fly", scenario.to_str().unwrap(), "--shard-from-env"]).env_remove("SLURM_ARRAY_TASK_ID").env_remove("JOB_COMPLETION_INDEX").output().unwrap();
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("neither SLURM_ARRAY_TASK_ID"), "{}", stderr(&o));
+}
+
+/// The shipped batch files run as many parts as they say: the Indexed Job's JOB_COMPLETIONS
+/// equals its completions, and the job array's indices are 0 to N − 1; both shard from the
+/// environment into one folder.
+#[test]
+fn the_batch_files_agree_with_themselves() {
+    let job = std::fs::read_to_string(root().join("deploy/k8s/record-job.yaml")).unwrap();
+    let value_after = |text: &str, key: &str| text.lines().find_map(|l| l.trim().strip_prefix(key)).map(|v| v.split('#').next().unwrap().trim().trim_matches('"').to_owned());
+    let completions = value_after(&job, "completions:").unwrap();
+    let env_at = job.find("JOB_COMPLETIONS").unwrap();
+    assert_eq!(value_after(&job[env_at..], "value:").unwrap(), completions);
+    assert!(job.contains("completionMode: Indexed") && job.contains("- --shard-from-env"));
+    let sbatch = std::fs::read_to_string(root().join("deploy/slurm/record.sbatch")).unwrap();
+    let array = value_after(&sbatch, "#SBATCH --array=").unwrap();
+    assert_eq!(array, format!("0-{}", completions.parse::<u64>().unwrap() - 1), "the same 8 parts");
+    assert!(sbatch.contains("--shard-from-env"));
 }

@@ -547,15 +547,16 @@ fn a_recording_starts_with_the_whole_forest_of_its_first_view() {
     let mut scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
     scene.bake.resolution = 64;
     let out = out_dir().join("first-frame");
-    let opts = sylva::app::fly::FlyOptions { out_dir: out.clone(), frames: Some(4), size: Some(SIZE), write_png: true, progress: false, trees: None, resume: false, looped: false, stop: None };
-    let report = sylva::app::fly::fly(gpu(), &scene, &lightfields(&scene), &opts).unwrap();
+    let opts = sylva::app::fly::FlyOptions { out_dir: out.clone(), frames: Some(sylva::budget::FrameSelection::First(4)), size: Some(SIZE), write_png: true, progress: false, trees: None, resume: false, looped: false, stop: None };
+    sylva::app::fly::fly(gpu(), &scene, &lightfields(&scene), &opts).unwrap();
+    let frames = sylva::budget::read_frame_log(&out.join("frames.jsonl")).unwrap();
     // The camera holds still: frame 3, with every tile long made, is the settled view.
     let first = image::open(out.join("frame_00000.png")).unwrap().to_rgba8();
     let settled = image::open(out.join("frame_00003.png")).unwrap().to_rgba8();
     let (d, _) = diff(&first, &settled);
     let mean = d.iter().map(|&v| f64::from(v)).sum::<f64>() / d.len() as f64;
     assert!(mean < 0.25, "frame 0 differs from the settled frame 3 by {mean:.3} levels on average");
-    assert_eq!(report.frames[0].trees_drawn, report.frames[3].trees_drawn, "trees drawn in frames 0 and 3");
+    assert_eq!(frames[0].trees_drawn, frames[3].trees_drawn, "trees drawn in frames 0 and 3");
 }
 
 #[test]

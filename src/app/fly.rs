@@ -2,7 +2,8 @@
 //! measures every frame against the budget.
 
 use super::headless::{HeadlessTarget, COLOR_FORMAT};
-use crate::budget::{BudgetReport, FrameRecord, GpuTimer, PipelineCounts, Summary};
+use crate::budget::shard::run_files;
+use crate::budget::{read_frame_log, write_budget_json, BudgetHeader, FrameLog, FrameRecord, FrameSelection, GpuTimer, PipelineCounts, SummaryBuilder};
 use crate::gpu::GpuContext;
 use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
@@ -19,8 +20,9 @@ use std::time::Instant;
 pub struct FlyOptions {
     /// Folder for `frame_NNNNN.png` and `budget.json` (created if missing).
     pub out_dir: PathBuf,
-    /// Render only the first N frames.
-    pub frames: Option<u64>,
+    /// Which frames: the first N, a range A..B, or a shard (default: all). A run of a range
+    /// or a shard writes `budget-A-B.json` and `frames-A-B.jsonl` (see `budget::shard`).
+    pub frames: Option<FrameSelection>,
     /// Image size, overriding the scenario's.
     pub size: Option<(u32, u32)>,
     /// Write PNG frames (budget.json is always written).
@@ -96,34 +98,64 @@ pub fn write_png(path: &Path, img: &image::RgbaImage) -> Result<(), FlyError> {
     std::fs::rename(&part, path).map_err(write_err(path))
 }
 
-/// Writes `text` to `path` through a temporary name, as `write_png` does.
-fn write_whole(path: &Path, text: &str) -> Result<(), FlyError> {
+/// Writes `budget.json` at `path` from `header` and the frame log at `log`, through a
+/// temporary name, as `write_png` does.
+fn write_budget(path: &Path, header: &BudgetHeader, log: &Path) -> Result<(), FlyError> {
     let part = part_path(path);
-    std::fs::write(&part, text).map_err(write_err(&part))?;
+    let file = std::fs::File::create(&part).map_err(write_err(&part))?;
+    write_budget_json(&mut std::io::BufWriter::new(file), header, log).map_err(write_err(&part))?;
     std::fs::rename(&part, path).map_err(write_err(path))
 }
 
-/// The interrupted run that `--resume` continues: `budget.json` in `dir`, of the same scenario,
-/// size and tree mode.
-fn interrupted_run(dir: &Path, scene: &Scene, size: (u32, u32), trees_mode: &str) -> Result<BudgetReport, FlyError> {
-    let path = dir.join("budget.json");
-    let fail = |message: String| FlyError::Resume { path: path.clone(), message };
-    let text = std::fs::read_to_string(&path).map_err(|e| fail(e.to_string()))?;
-    let run: BudgetReport = serde_json::from_str(&text).map_err(|e| fail(format!("not a budget.json: {e}")))?;
-    let frames_in_order = run.frames.iter().enumerate().all(|(k, f)| f.index == k as u64);
-    if !run.interrupted {
+/// Writes a merged report as `dir/frames.jsonl` and `dir/budget.json` (see
+/// `budget::shard::merge`).
+pub fn write_merged(dir: &Path, report: &crate::budget::BudgetReport) -> Result<(), FlyError> {
+    let (budget, log_path) = run_files(dir, None);
+    let mut log = FrameLog::create(&log_path).map_err(write_err(&log_path))?;
+    for frame in &report.frames {
+        log.push(frame).map_err(write_err(&log_path))?;
+    }
+    write_budget(&budget, &report.header, &log_path)
+}
+
+/// The frames done by the interrupted run that `--resume` continues: its budget file (`budget`)
+/// names its scenario, size, tree mode and frames, which must be this run's, and its frame log
+/// (`log`) its frames, from `start` on. The budget is written marked interrupted when a run
+/// starts, so a run killed outright (SIGKILL, a power cut) can be resumed too, from the records
+/// its log holds.
+fn interrupted_run(budget: &Path, log: &Path, scene: &Scene, size: (u32, u32), trees_mode: &str, range: [u64; 2]) -> Result<Vec<FrameRecord>, FlyError> {
+    let fail = |message: String| FlyError::Resume { path: budget.to_owned(), message };
+    let file = std::fs::File::open(budget).map_err(|e| fail(e.to_string()))?;
+    // The header alone: its frames, if any, are read from the log.
+    let head: BudgetHeader = serde_json::from_reader(std::io::BufReader::new(file)).map_err(|e| fail(format!("not a budget.json: {e}")))?;
+    if !head.interrupted {
         return Err(fail("that run was not interrupted: nothing to resume".into()));
     }
-    if (run.scenario.as_str(), run.size, run.trees_mode.as_str(), run.dt_s) != (scene.name.as_str(), [size.0, size.1], trees_mode, scene.dt_s) {
+    if (head.scenario.as_str(), head.size, head.trees_mode.as_str(), head.dt_s) != (scene.name.as_str(), [size.0, size.1], trees_mode, scene.dt_s) {
         return Err(fail(format!(
             "that run is of scenario {} at {}x{}, trees {}, dt {} s; this one of {} at {}x{}, trees {trees_mode}, dt {} s",
-            run.scenario, run.size[0], run.size[1], run.trees_mode, run.dt_s, scene.name, size.0, size.1, scene.dt_s
+            head.scenario, head.size[0], head.size[1], head.trees_mode, head.dt_s, scene.name, size.0, size.1, scene.dt_s
         )));
     }
-    if !frames_in_order {
-        return Err(fail("its frames are not frames 0, 1, 2, … in order".into()));
+    if head.frame_range.is_some_and(|r| r != range) {
+        return Err(fail(format!("that run is of frames {:?}, this one of {range:?}: give the same --frames or --shard", head.frame_range.unwrap_or_default())));
     }
-    Ok(run)
+    let frames = read_frame_log(log).map_err(|e| FlyError::Resume { path: log.to_owned(), message: e.to_string() })?;
+    if !frames.iter().enumerate().all(|(k, f)| f.index == range[0] + k as u64) {
+        return Err(FlyError::Resume { path: log.to_owned(), message: format!("its frames are not frames {}, {}, … in order", range[0], range[0] + 1) });
+    }
+    Ok(frames)
+}
+
+/// Removes the `.part` files a run killed mid-write left in `dir` (its frames are written
+/// again, and budget.json at the end).
+fn remove_parts(dir: &Path) {
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".part") && (name.starts_with("frame_") || name.starts_with("budget")) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 fn ms(since: Instant) -> f64 {
@@ -221,6 +253,18 @@ impl<'a> Flight<'a> {
         MeasuredFrame { record, stats, counts }
     }
 
+    /// Brings the renderer to the state frame `k` (showing `shown`) leaves, without drawing it
+    /// (see `Renderer::advance`).
+    pub fn advance(&mut self, shown: u64) {
+        let (device, queue) = (&self.ctx.device, &self.ctx.queue);
+        let input = self.scene.frame_input(shown);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        self.renderer.advance(queue, &mut encoder, self.scene, &input, &self.target.targets());
+        queue.submit([encoder.finish()]);
+        // One frame's work in flight at a time, as when frames are drawn.
+        let _ = device.poll(wgpu::PollType::wait_indefinitely());
+    }
+
     /// Renders frame `k` with every forest tile it needs streamed in first (not a few a
     /// frame) and its shadow maps drawn for it, as a single frame out of sequence should look;
     /// returns its colour. A kept map may lag a flight by a few tolerances of the sun while its
@@ -239,60 +283,98 @@ impl<'a> Flight<'a> {
     }
 }
 
-/// Renders `scene`'s flythrough and writes `budget.json`; returns the report.
+/// Renders `scene`'s flythrough, logs each frame's record to `frames.jsonl` as it is made, and
+/// writes `budget.json` from that log at the end; returns the report's header and summary.
 /// `lightfields` holds one light field per species (empty when trees are drawn as geometry).
+/// The records are not kept in memory, so a recording of any length holds the memory of its
+/// renderer and 8 bytes a frame for the summary's percentiles.
 ///
 /// When `opts.stop` is set, the frame in flight is finished and `budget.json` is written for
 /// the frames done, marked interrupted. With `opts.resume`, the interrupted run in `out_dir`
 /// is continued: a frame depends on the frames before it (the shadow maps are refreshed in
-/// bands and scrolled, the forest streams in), so the frames it did are rendered again, for
-/// that state, without being written (but for any whose PNG is missing), and the frames after
-/// them come out byte for byte as an uninterrupted run's. Their records are the first run's.
-pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetReport, FlyError> {
+/// bands and scrolled, the forest streams in), so the renderer is advanced through the frames
+/// it did for that state (see `Renderer::advance`; any whose PNG is missing is drawn and
+/// written), and the frames after them come out byte for byte as an uninterrupted run's. Their
+/// records are the first run's. A range or a shard that starts at frame A is advanced through
+/// frames 0 to A − 1 in the same way.
+pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetHeader, FlyError> {
     std::fs::create_dir_all(&opts.out_dir).map_err(write_err(&opts.out_dir))?;
     let size = opts.size.unwrap_or(scene.render.size);
-    let frame_count = match opts.frames {
-        Some(n) if opts.looped => n,
-        Some(n) => n.min(scene.frame_count),
-        None => scene.frame_count,
+    // Frames `start..end` are recorded; those before `start` are rendered for the state they
+    // leave (see below), as a resumed run's frames done are.
+    let (start, end) = match opts.frames {
+        Some(FrameSelection::First(n)) if opts.looped => (0, n),
+        Some(selection) => selection.frames_of(scene.frame_count),
+        None => (0, scene.frame_count),
     };
+    let part = opts.frames.is_some_and(FrameSelection::is_part).then_some((start, end));
+    let (budget_path, log_path) = run_files(&opts.out_dir, part);
     let shown = |k: u64| if opts.looped { k % scene.frame_count.max(1) } else { k };
     let budget_ms = scene.render.budget_ms;
     let mut flight = Flight::new(ctx, scene, lightfields, size, opts.trees, false);
-    let done = if opts.resume { interrupted_run(&opts.out_dir, scene, size, flight.trees_mode_name())?.frames } else { Vec::new() };
-    let resumed_at = opts.resume.then_some(done.len() as u64);
+    let done = if opts.resume { interrupted_run(&budget_path, &log_path, scene, size, flight.trees_mode_name(), [start, end])? } else { Vec::new() };
+    if opts.resume {
+        remove_parts(&opts.out_dir);
+    }
+    let resumed_at = opts.resume.then_some(start + done.len() as u64);
     let stopped = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
     let mut interrupted = false;
-    let bar = if opts.progress && frame_count > 30 {
-        indicatif::ProgressBar::new(frame_count)
+    let bar = if opts.progress && end > 30 {
+        indicatif::ProgressBar::new(end)
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut frames = Vec::with_capacity(frame_count.min(scene.frame_count) as usize);
+    let mut header = BudgetHeader {
+        adapter: ctx.info.clone(),
+        scenario: scene.name.clone(),
+        size: [size.0, size.1],
+        trees_mode: flight.trees_mode_name().into(),
+        dt_s: scene.dt_s,
+        budget_ms,
+        summary: SummaryBuilder::default().finish(),
+        // Until the run ends: a run killed outright is resumable from its log.
+        interrupted: true,
+        resumed_at_frame: resumed_at,
+        frame_range: Some([start, end]),
+        host: crate::budget::host_name(),
+        merged_from: Vec::new(),
+    };
+    let mut log = FrameLog::create(&log_path).map_err(write_err(&log_path))?;
+    write_budget(&budget_path, &header, &log_path)?;
     // The recording starts with the first view's forest whole, as a simulator's start-up
     // would: the per-frame limit on new tiles keeps a flight free of hitches, but a first
     // frame made under it would show only the nearest 64 tiles.
-    if frame_count > 0 {
+    if end > start {
         flight.renderer.stream_forest_now(scene, &scene.frame_input(0));
     }
     let mut done = done.into_iter();
-    for k in 0..frame_count {
+    for k in 0..end {
         if stopped() {
             interrupted = true;
             break;
         }
-        let measured = flight.frame_showing(k, shown(k)).record;
+        if k < start {
+            // Before the range: only the state it leaves (streamed tiles, shadow maps), neither
+            // drawn, written nor recorded.
+            flight.advance(shown(k));
+            bar.inc(1);
+            continue;
+        }
         let path = opts.out_dir.join(format!("frame_{k:05}.png"));
         if let Some(record) = done.next() {
-            // Rendered again for the state it leaves; written only where the first run's
-            // frame is missing.
-            frames.push(record);
+            // Done by the run resumed: advanced through for the state it leaves, and drawn and
+            // written only where that run's frame is missing.
+            log.push(&record).map_err(write_err(&log_path))?;
             if opts.write_png && !path.exists() {
+                flight.frame_showing(k, shown(k));
                 write_png(&path, &flight.image())?;
+            } else {
+                flight.advance(shown(k));
             }
             bar.inc(1);
             continue;
         }
+        let measured = flight.frame_showing(k, shown(k)).record;
         let record = measured;
         if record.over_budget {
             let (part, part_ms) = record.costliest();
@@ -303,26 +385,15 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
                 )
             });
         }
-        frames.push(record);
+        log.push(&record).map_err(write_err(&log_path))?;
         if opts.write_png {
             write_png(&path, &flight.image())?;
         }
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let report = BudgetReport {
-        adapter: ctx.info.clone(),
-        scenario: scene.name.clone(),
-        size: [size.0, size.1],
-        trees_mode: flight.trees_mode_name().into(),
-        dt_s: scene.dt_s,
-        budget_ms,
-        summary: Summary::of(&frames),
-        frames,
-        interrupted,
-        resumed_at_frame: resumed_at,
-    };
-    let json = serde_json::to_string_pretty(&report).expect("the report serialises");
-    write_whole(&opts.out_dir.join("budget.json"), &json)?;
-    Ok(report)
+    header.summary = log.finish();
+    header.interrupted = interrupted;
+    write_budget(&budget_path, &header, &log_path)?;
+    Ok(header)
 }

@@ -3,9 +3,32 @@
 //! Absolute milliseconds depend on the machine; compare ratios measured in one run.
 
 mod gpu_timer;
+mod log;
 mod probe;
+pub mod shard;
 
 pub use gpu_timer::GpuTimer;
+pub use log::{read_frame_log, write_budget_json, FrameLog, SummaryBuilder};
+pub use shard::{FrameSelection, MergeError};
+
+/// Most frames one run may render (a recording of them holds 8 bytes a frame in memory).
+pub const MAX_RUN_FRAMES: u64 = 1_000_000;
+
+/// One part of a merged recording.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct MergedPart {
+    /// Its frames [start, end).
+    pub frame_range: [u64; 2],
+    /// The machine it ran on (its host name), when known.
+    pub host: Option<String>,
+    /// The adapter it ran on.
+    pub adapter: String,
+}
+
+/// This machine's host name (Linux: /proc/sys/kernel/hostname; else $HOSTNAME).
+pub fn host_name() -> Option<String> {
+    std::fs::read_to_string("/proc/sys/kernel/hostname").ok().or_else(|| std::env::var("HOSTNAME").ok()).map(|h| h.trim().to_owned()).filter(|h| !h.is_empty())
+}
 pub use probe::{PassProbe, PassWork, PipelineCounts, ProbedPass};
 
 use serde::{Deserialize, Serialize};
@@ -84,6 +107,9 @@ pub struct Summary {
     pub trees_drawn_mean: f64,
     /// Most trees drawn in a frame.
     pub trees_drawn_max: u64,
+    /// Mean GPU time of all passes, ms.
+    #[serde(default)]
+    pub mean_gpu_ms: f64,
 }
 
 /// A size line of /proc/self/status (`VmHWM`, `VmRSS`) in MiB (Linux only).
@@ -116,27 +142,15 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
 impl Summary {
     /// Summary of `frames`.
     pub fn of(frames: &[FrameRecord]) -> Self {
-        let mut wall: Vec<f64> = frames.iter().map(|f| f.wall_ms).collect();
-        wall.sort_by(f64::total_cmp);
-        let mean = if wall.is_empty() { 0.0 } else { wall.iter().sum::<f64>() / wall.len() as f64 };
-        Summary {
-            frames: frames.len(),
-            mean_ms: mean,
-            p50_ms: percentile(&wall, 50.0),
-            p95_ms: percentile(&wall, 95.0),
-            p99_ms: percentile(&wall, 99.0),
-            max_ms: wall.last().copied().unwrap_or(0.0),
-            over_budget_frames: frames.iter().filter(|f| f.over_budget).count(),
-            peak_memory_mib: peak_memory_mib(),
-            trees_drawn_mean: frames.iter().map(|f| f.trees_drawn as f64).sum::<f64>() / frames.len().max(1) as f64,
-            trees_drawn_max: frames.iter().map(|f| f.trees_drawn).max().unwrap_or(0),
-        }
+        let mut builder = SummaryBuilder::default();
+        frames.iter().for_each(|f| builder.add(f));
+        builder.finish()
     }
 }
 
-/// The content of `budget.json`.
+/// Everything in `budget.json` but the frames: what a recording was, and its summary.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct BudgetReport {
+pub struct BudgetHeader {
     /// Where it was measured.
     pub adapter: AdapterReport,
     /// Scenario name.
@@ -149,8 +163,6 @@ pub struct BudgetReport {
     pub dt_s: f64,
     /// Budget per frame, ms.
     pub budget_ms: f64,
-    /// Every frame.
-    pub frames: Vec<FrameRecord>,
     /// Statistics over the frames.
     pub summary: Summary,
     /// Whether the run was stopped (SIGINT or SIGTERM) before its last frame: `frames` holds
@@ -161,13 +173,40 @@ pub struct BudgetReport {
     /// by the run it continued.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resumed_at_frame: Option<u64>,
+    /// The flythrough's frames [start, end) the run covers (`fly --frames A..B`, `--shard`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_range: Option<[u64; 2]>,
+    /// The machine it ran on (its host name).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
+    /// The parts a merged report was joined from (`sylva budget merge`); empty for one run.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub merged_from: Vec<MergedPart>,
 }
 
-impl BudgetReport {
+/// The content of `budget.json`: the header's fields and every frame. `fly` writes it from its
+/// frame log ([`write_budget_json`]); this type reads it back.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct BudgetReport {
+    /// What the recording was, and its summary.
+    #[serde(flatten)]
+    pub header: BudgetHeader,
+    /// Every frame.
+    pub frames: Vec<FrameRecord>,
+}
+
+impl BudgetHeader {
     /// The one-paragraph summary the command line prints.
     pub fn summary_text(&self) -> String {
         let s = &self.summary;
-        let mean_gpu = self.frames.iter().map(|f| f.gpu_ms).sum::<f64>() / self.frames.len().max(1) as f64;
+        let mut hosts: Vec<&str> = self.merged_from.iter().map(|p| p.host.as_deref().unwrap_or("an unnamed machine")).collect();
+        hosts.sort_unstable();
+        hosts.dedup();
+        let merged = match (self.merged_from.len(), hosts.len()) {
+            (0, _) => String::new(),
+            (n, 1) => format!(" (merged from {n} parts, all run on {}: times compare)", hosts[0]),
+            (n, m) => format!(" (merged from {n} parts run on {m} machines, {}: compare times within a part only)", hosts.join(", ")),
+        };
         format!(
             "budget {b:.2} ms ({fps:.0} fps) on {a} ({be}), {w}×{h}: {n} frames, frame time p50 {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms, mean GPU {gpu:.2} ms; {o} of {n} frames over budget; trees drawn {tm:.0} a frame (at most {tx}); peak memory {mem}",
             b = self.budget_ms,
@@ -181,12 +220,12 @@ impl BudgetReport {
             p95 = s.p95_ms,
             p99 = s.p99_ms,
             max = s.max_ms,
-            gpu = mean_gpu,
+            gpu = s.mean_gpu_ms,
             o = s.over_budget_frames,
             tm = s.trees_drawn_mean,
             tx = s.trees_drawn_max,
             mem = s.peak_memory_mib.map_or_else(|| "unknown".to_owned(), |m| format!("{m:.0} MiB")),
-        )
+        ) + &merged
     }
 }
 

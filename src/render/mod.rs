@@ -25,6 +25,11 @@ pub(crate) use targets::{begin_scene_pass, frame_texture, DepthUse};
 pub use terrain::TerrainStats;
 pub use uniforms::{FrameUniforms, NEAR_M};
 
+/// GPU bytes of the shadow maps (every layer of both cascades), for the scenario's estimate.
+pub fn shadow_map_bytes() -> u64 {
+    shadow::LAYERS as u64 * u64::from(shadow::SHADOW_SIZE).pow(2) * 4
+}
+
 use crate::budget::{GpuTimer, PassProbe, PassWork, ProbedPass};
 use crate::forest::canopy::CoverageMap;
 use crate::lightfield::LightFieldBake;
@@ -296,7 +301,29 @@ impl Renderer {
         scene: &Scene,
         input: &FrameInput,
         targets: &RenderTargets<'_>,
+        timer: Option<&mut GpuTimer>,
+    ) -> FrameStats {
+        self.record_frame(queue, encoder, scene, input, targets, timer, true)
+    }
+
+    /// Brings the renderer to the state that rendering `input` leaves, without drawing the
+    /// frame: the forest streams and the shadow maps draw as `render` would, but no colour pass
+    /// is recorded. Frames after it come out byte for byte as after `render`: a recording's
+    /// part reaches its first frame this way, at the cost of the shadow passes alone.
+    pub fn advance(&mut self, queue: &wgpu::Queue, encoder: &mut wgpu::CommandEncoder, scene: &Scene, input: &FrameInput, targets: &RenderTargets<'_>) {
+        self.record_frame(queue, encoder, scene, input, targets, None, false);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record_frame(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        scene: &Scene,
+        input: &FrameInput,
+        targets: &RenderTargets<'_>,
         mut timer: Option<&mut GpuTimer>,
+        colour: bool,
     ) -> FrameStats {
         // Shadows need trees to cast them and a sun to cast them with: otherwise no shadow pass.
         let shadows = scene.draws_trees() && crate::lighting::lighting(&input.sun).sun_irradiance.max_element() > 0.0;
@@ -343,6 +370,9 @@ impl Renderer {
                 self.terrain.draw_shadow(&mut pass, k, frame);
             }
             passes.push((name, pass.finish()));
+        }
+        if !colour {
+            return FrameStats { terrain, trees_drawn, passes, trees_by_mode: Vec::new() };
         }
         let probes = pass_probes(timer.as_deref_mut(), ["terrain", "terrain_shade"]);
         let [depth, shade] = self.terrain.record(encoder, targets, &self.frame_bind_group, probes);

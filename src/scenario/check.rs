@@ -18,7 +18,7 @@ const HEIGHT_LIMIT_M: f64 = 20_000.0;
 /// Largest simulation time, seconds (ten days).
 const TIME_LIMIT_S: f64 = 864_000.0;
 /// Most keyframes in a list.
-const MAX_KEYFRAMES: usize = 100_000;
+const MAX_KEYFRAMES: usize = 50_000;
 
 /// Checks `lo ≤ v ≤ hi` (or `lo < v` when `lo_open`) and that `v` is finite.
 fn in_range(v: f64, lo: f64, hi: f64, lo_open: bool, what: &str) -> Result<f64, String> {

@@ -4,8 +4,13 @@
 use super::Scenario;
 use std::path::{Path, PathBuf};
 
-/// Scenario files larger than this are refused before parsing (no scenario needs 16 MiB).
-const MAX_SCENARIO_BYTES: u64 = 16 << 20;
+/// Scenario files larger than this are refused before parsing. RON parses at about 8 MB/s
+/// here, so 4 MiB keeps `sylva check` within a second for any scenario; it holds the most
+/// keyframes a list may have (50,000, about 70 bytes each written tightly).
+pub const MAX_SCENARIO_BYTES: u64 = 4 << 20;
+/// Mesh files larger than this are refused before they are read (4 M triangles, the most a
+/// species may have, take about 250 MiB of OBJ text).
+pub const MAX_MESH_BYTES: u64 = 512 << 20;
 
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -73,8 +78,14 @@ pub enum ScenarioError {
 }
 
 /// Loads, validates and resolves a scenario file. Referenced paths are resolved against the
-/// scenario's folder and checked to exist; the name defaults to the file stem.
+/// scenario's folder and checked to exist; the name defaults to the file stem. Its work is
+/// estimated and held within the limits (see `estimate`).
 pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
+    load_estimated(path).map(|(scenario, _)| scenario)
+}
+
+/// [`load_file`], with the scenario's work estimate.
+pub fn load_estimated(path: &Path) -> Result<(Scenario, super::WorkEstimate), ScenarioError> {
     let read_err = |source| ScenarioError::Read { path: path.to_owned(), source };
     let bytes = std::fs::metadata(path).map_err(read_err)?.len();
     if bytes > MAX_SCENARIO_BYTES {
@@ -95,21 +106,33 @@ pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
     if !resolved.is_file() {
         return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
     }
-    if let Err(message) = probe_heightmap(&resolved) {
-        return Err(ScenarioError::BadFile { path: path.to_owned(), line, col, field, file: resolved, message });
+    let mut facts = super::FileFacts::default();
+    match probe_heightmap(&resolved) {
+        Ok(size) => facts.heightmap = Some(size),
+        Err(message) => return Err(ScenarioError::BadFile { path: path.to_owned(), line, col, field, file: resolved, message }),
     }
     scenario.terrain.heightmap = resolved;
     for (k, species) in scenario.species.iter_mut().enumerate() {
+        let mut mesh_facts = None;
         if let super::ModelDesc::Mesh { path: mesh, .. } = &mut species.model {
             let resolved = base.join(&*mesh);
+            let (line, col) = locate_string(&text, &mesh.to_string_lossy()).unwrap_or((0, 0));
+            let field = format!("species[{k}].model.path");
             if !resolved.is_file() {
-                let (line, col) = locate_string(&text, &mesh.to_string_lossy()).unwrap_or((0, 0));
-                let field = format!("species[{k}].model.path");
                 return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
             }
+            let bad = |message: String| ScenarioError::BadFile { path: path.to_owned(), line, col, field: field.clone(), file: resolved.clone(), message };
+            let bytes = std::fs::metadata(&resolved).map_err(|e| bad(e.to_string()))?.len();
+            if bytes > MAX_MESH_BYTES {
+                return Err(bad(format!("{bytes} bytes, more than the {MAX_MESH_BYTES} a mesh may have")));
+            }
+            let obj = std::fs::read(&resolved).map_err(|e| bad(e.to_string()))?;
+            mesh_facts = Some(super::estimate::count_obj(&obj));
             *mesh = resolved;
         }
+        facts.meshes.push(mesh_facts);
     }
+    let estimate = within_limits(&scenario, &facts, &text, path)?;
     for (k, layer) in scenario.forest.iter_mut().enumerate() {
         if let Some(mask) = &mut layer.mask {
             let resolved = base.join(&*mask);
@@ -121,7 +144,7 @@ pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
             *mask = resolved;
         }
     }
-    Ok(scenario)
+    Ok((scenario, estimate))
 }
 
 /// Checks that span fields: unique species names, trees naming existing species, and bounds
@@ -184,12 +207,24 @@ fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), 
             super::MAX_LIGHTFIELD_TEXELS, r = lf.view_resolution
         )));
     }
-    Ok(())
+    // What the text alone tells: the files' share is added by `load_file`.
+    within_limits(scenario, &super::FileFacts::default(), text, path).map(drop)
+}
+
+/// The scenario's work estimate within the totals' limits (see `estimate`), or the error at
+/// the field that tips it.
+fn within_limits(scenario: &Scenario, facts: &super::FileFacts, text: &str, path: &Path) -> Result<super::WorkEstimate, ScenarioError> {
+    let estimate = super::WorkEstimate::of(scenario, facts);
+    estimate.limits().map_err(|over| {
+        let (line, col) = locate_nth(text, &over.needle.0, over.needle.1).unwrap_or((0, 0));
+        ScenarioError::Invalid { path: path.to_owned(), line, col, field: over.field, message: over.message }
+    })?;
+    Ok(estimate)
 }
 
 /// The most scattered trees the tile cache can hold at once: the densities over the area of
 /// the tiles kept (within 1.5× the forest distance, plus a tile diagonal), at most the terrain.
-fn streamed_trees(scenario: &Scenario) -> f64 {
+pub(super) fn streamed_trees(scenario: &Scenario) -> f64 {
     let distance = scenario.render.forest_distance_m;
     if distance <= 0.0 || scenario.forest.is_empty() {
         return 0.0;
@@ -243,8 +278,8 @@ pub fn load_str(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
 }
 
 /// Checks from its header alone that a heightmap is a 16-bit greyscale PNG of a size sylva
-/// accepts (the samples are decoded later, when the scene is built).
-fn probe_heightmap(file: &Path) -> Result<(), String> {
+/// accepts (the samples are decoded later, when the scene is built); returns its size.
+fn probe_heightmap(file: &Path) -> Result<(u32, u32), String> {
     use image::ImageDecoder;
     let reader = image::ImageReader::open(file).map_err(|e| e.to_string())?;
     let reader = reader.with_guessed_format().map_err(|e| e.to_string())?;
@@ -260,7 +295,7 @@ fn probe_heightmap(file: &Path) -> Result<(), String> {
     if decoder.color_type() != image::ColorType::L16 {
         return Err(format!("{:?} samples; heightmaps must be 16-bit greyscale (L16)", decoder.color_type()));
     }
-    Ok(())
+    Ok((w, h))
 }
 
 /// 1-based line and column of the first string literal `"value"` in `text`.

@@ -5,11 +5,13 @@
 //! while it is deserialised (see `check`), so a `Scenario` that exists is valid.
 
 mod check;
+pub mod estimate;
 mod load;
 mod trees;
 
 pub use check::{check_image_size, parse_utc};
-pub use load::{load_file, load_str, ScenarioError};
+pub use estimate::{FileFacts, WorkEstimate};
+pub use load::{load_estimated, load_file, load_str, ScenarioError};
 pub use trees::{Crown, ForestLayer, ImpostorParams, LightFieldDesc, ModelDesc, ProceduralTree, SpeciesDesc, TreeDesc, TreeMode, UpAxis};
 
 use serde::Deserialize;
