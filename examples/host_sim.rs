@@ -172,7 +172,7 @@ fn run(opts: &Options) -> Vec<[ChannelCheck; 2]> {
     for k in 0..opts.frames {
         let t = k as f64 * scene.dt_s;
         aircraft.step(t, scene.dt_s);
-        let input = |off: f64| FrameInput { camera: aircraft.channel(off), fov_y_deg: CHANNEL_FOV_DEG, sim_time_s: t, sun: scene.sun.at(t) };
+        let input = |off: f64| FrameInput { camera: aircraft.channel(off), fov_y_deg: CHANNEL_FOV_DEG, sim_time_s: t, sun: scene.sun.at(t, aircraft.position) };
         let mut encoder = device.create_command_encoder(&Default::default());
         for (c, off) in CHANNELS.iter().enumerate() {
             let timer = timers[c].as_mut();

@@ -112,6 +112,18 @@ impl CameraPath {
     }
 }
 
+impl CameraPath {
+    /// The pose at `t` as a keyframe with its angles, as a flight track records it.
+    pub fn keyframe_at(&self, t: f64) -> CameraKeyframe {
+        let p = self.at(t);
+        CameraKeyframe {
+            t,
+            position: p.position.into(),
+            look: Look::Angles { heading_deg: p.heading_deg, pitch_deg: p.pitch_deg, roll_deg: p.roll_deg },
+        }
+    }
+}
+
 /// Catmull-Rom tangent at key `i` (per second): central difference over the neighbours,
 /// one-sided at the ends.
 fn tangent(times: &[f64], values: &[DVec3], i: usize) -> DVec3 {

@@ -108,6 +108,18 @@ pub enum Command {
         #[arg(long, value_parser = parse_region, allow_hyphen_values = true)]
         region: Option<(f64, f64, f64, f64)>,
     },
+    /// Export the flythrough as a flight track (CSV) that `flythrough: Track(path: ...)`
+    /// replays: latitude, longitude and altitude where the terrain has `geo`, else metres.
+    Track {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// The CSV file to write.
+        #[arg(long)]
+        csv: PathBuf,
+        /// Rows per second of simulation time, in (0, 1000].
+        #[arg(long, default_value_t = 10.0, value_parser = parse_rate_hz)]
+        rate_hz: f64,
+    },
     /// Open a window on a scenario: fly freely or follow the flythrough, with a panel of
     /// frame times and controls; saving the scenario, a file it uses or a shader reloads it.
     View {
@@ -381,3 +393,11 @@ fn parse_longitude(s: &str) -> Result<f64, String> {
     parse_degrees(s, 180.0)
 }
 
+
+fn parse_rate_hz(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    if !(v > 0.0 && v <= 1000.0) {
+        return Err(format!("must be a rate in (0, 1000] rows per second, got {s}"));
+    }
+    Ok(v)
+}

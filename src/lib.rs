@@ -11,6 +11,7 @@ pub mod budget;
 pub mod camera;
 pub mod gpu;
 pub mod forest;
+pub mod geo;
 pub mod lighting;
 pub mod lightfield;
 pub mod reload;

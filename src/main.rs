@@ -184,6 +184,23 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             std::fs::write(&csv, out).with_context(|| csv.display().to_string())?;
             println!("wrote {} trees in [{:.0}, {:.0}]..[{:.0}, {:.0}] to {}", trees.len(), lo.x, lo.y, hi.x, hi.y, csv.display());
         }
+        Command::Track { scenario, csv, rate_hz } => {
+            let loaded = scenario::load_file(&scenario)?;
+            let path = sylva::camera::CameraPath::from_desc(&loaded.flythrough);
+            let duration = loaded.flythrough.duration();
+            let rows = (duration * rate_hz + 1e-9).floor() as usize + 1;
+            if rows > scenario::track::MAX_TRACK_ROWS {
+                return Err(anyhow::Error::new(InputError(format!(
+                    "{rows} rows at {rate_hz} Hz over {duration} s, more than the {} a track may hold: lower --rate-hz",
+                    scenario::track::MAX_TRACK_ROWS
+                ))));
+            }
+            let keys: Vec<_> = (0..rows).map(|k| path.keyframe_at(k as f64 / rate_hz)).collect();
+            let geo = sylva::geo::GeoFrame::of_terrain(&loaded.terrain);
+            std::fs::write(&csv, scenario::track::write(&keys, geo.as_ref())).with_context(|| csv.display().to_string())?;
+            let units = if geo.is_some() { "latitude, longitude and altitude" } else { "world metres" };
+            println!("wrote {rows} rows at {rate_hz} Hz ({units}) over {duration} s to {}", csv.display());
+        }
         Command::View { scenario, size, trees, time, paused, no_panel, frames, exit_after, screenshot, shaders, no_shader_reload, no_vsync, cache, adapter } => {
             scenario::load_file(&scenario)?;
             let shader_dir = if no_shader_reload {

@@ -103,11 +103,13 @@ pub fn mesh_path(scenario: &Scenario, k: usize) -> Option<&Path> {
     }
 }
 
-/// Every file a loaded scenario names: the scenario itself, its heightmap, masks and meshes
+/// Every file a loaded scenario names: the scenario itself, its heightmap, flight track, masks
+/// and meshes
 /// (a mesh's own materials and textures are listed by `forest::obj::companion_files`).
 pub fn referenced_files(scenario_path: &Path, scenario: &Scenario) -> Vec<PathBuf> {
     let mut files = vec![scenario_path.to_owned(), scenario.terrain.heightmap.clone()];
     files.extend(scenario.forest.iter().filter_map(|l| l.mask.clone()));
+    files.extend(scenario.flythrough.path.clone());
     files.extend((0..scenario.species.len()).filter_map(|k| mesh_path(scenario, k).map(Path::to_owned)));
     files.sort();
     files.dedup();

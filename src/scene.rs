@@ -4,6 +4,7 @@
 use crate::camera::CameraPath;
 use crate::forest::scatter::{DensityMask, ScatterLayer};
 use crate::forest::{self, ModelError, TreeModel};
+use crate::geo::GeoFrame;
 use crate::lightfield::{BakeSettings, ViewLayout};
 use crate::reload::Changes;
 use crate::render::FrameInput;
@@ -109,7 +110,7 @@ impl Scene {
             name: scenario.name.clone(),
             terrain,
             height_range_m: scenario.terrain.height_range_m,
-            sun: SunPath::from_desc(&scenario.sun),
+            sun: SunPath::from_desc(&scenario.sun, GeoFrame::of_terrain(&scenario.terrain)),
             camera: CameraPath::from_desc(&scenario.flythrough),
             dt_s: scenario.flythrough.dt_s,
             frame_count: scenario.flythrough.frame_count(),
@@ -145,8 +146,9 @@ impl Scene {
         if changes.placed_trees {
             self.trees = build_trees(scenario, &self.terrain);
         }
-        if changes.sun {
-            self.sun = SunPath::from_desc(&scenario.sun);
+        // A sun that follows the camera reads the terrain's place on the Earth.
+        if changes.sun || changes.terrain {
+            self.sun = SunPath::from_desc(&scenario.sun, GeoFrame::of_terrain(&scenario.terrain));
         }
         if changes.camera {
             self.camera = CameraPath::from_desc(&scenario.flythrough);
@@ -186,12 +188,8 @@ impl Scene {
     /// The input of frame `k` of the flythrough.
     pub fn frame_input(&self, k: u64) -> FrameInput {
         let t = self.sim_time(k);
-        FrameInput {
-            camera: self.camera.at(t),
-            fov_y_deg: self.render.fov_y_deg,
-            sim_time_s: t,
-            sun: self.sun.at(t),
-        }
+        let camera = self.camera.at(t);
+        FrameInput { camera, fov_y_deg: self.render.fov_y_deg, sim_time_s: t, sun: self.sun.at(t, camera.position) }
     }
 }
 

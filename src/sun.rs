@@ -4,6 +4,7 @@
 //! Algorithms", ch. 25 low-accuracy solar coordinates), good to about 0.01° between 1800 and
 //! 2100. `sylva sun` and the renderer both call [`solar_position`].
 
+use crate::geo::GeoFrame;
 use crate::scenario::{SunDesc, SunKeyframe};
 use glam::DVec3;
 use time::OffsetDateTime;
@@ -114,15 +115,39 @@ pub fn solar_position(lat_deg: f64, lon_deg: f64, utc: OffsetDateTime) -> SunPos
     }
 }
 
-/// The scenario's sun as a function of simulation time.
-#[derive(Debug, Clone, PartialEq)]
-pub enum SunPath {
-    /// A place on Earth and the UTC time at simulation time 0.
-    Geographic {
+/// Where on the Earth a geographic sun is computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SunPlace {
+    /// A fixed latitude and longitude, degrees (north, east).
+    Fixed {
         /// Latitude, degrees north.
         lat_deg: f64,
         /// Longitude, degrees east.
         lon_deg: f64,
+    },
+    /// Wherever the camera is, through the terrain's place on the Earth: a long flight sees
+    /// the sun of the ground it is over.
+    Camera(GeoFrame),
+}
+
+impl SunPlace {
+    /// Latitude and longitude for a camera at world position `camera_m`.
+    fn lat_lon(&self, camera_m: DVec3) -> (f64, f64) {
+        match self {
+            SunPlace::Fixed { lat_deg, lon_deg } => (*lat_deg, *lon_deg),
+            SunPlace::Camera(frame) => frame.to_geo(camera_m.truncate()),
+        }
+    }
+}
+
+/// The scenario's sun as a function of simulation time (and, for a sun that follows the
+/// camera, of where the camera is).
+#[derive(Debug, Clone, PartialEq)]
+pub enum SunPath {
+    /// A place on Earth and the UTC time at simulation time 0.
+    Geographic {
+        /// Where the sun is computed.
+        place: SunPlace,
         /// UTC time at simulation time 0.
         start: OffsetDateTime,
         /// Sun seconds per simulation second.
@@ -133,12 +158,17 @@ pub enum SunPath {
 }
 
 impl SunPath {
-    /// The path a scenario describes.
-    pub fn from_desc(desc: &SunDesc) -> Self {
+    /// The path a scenario describes; `geo` is its terrain's place on the Earth, which a sun
+    /// without its own latitude and longitude follows (the scenario guarantees it then exists).
+    pub fn from_desc(desc: &SunDesc, geo: Option<GeoFrame>) -> Self {
         match desc {
             SunDesc::Geographic { lat_deg, lon_deg, start_utc, time_scale } => SunPath::Geographic {
-                lat_deg: *lat_deg,
-                lon_deg: *lon_deg,
+                place: match (lat_deg, lon_deg, geo) {
+                    (Some(lat_deg), Some(lon_deg), _) => SunPlace::Fixed { lat_deg: *lat_deg, lon_deg: *lon_deg },
+                    (_, _, Some(frame)) => SunPlace::Camera(frame),
+                    // Unreachable for a loaded scenario; the world origin's sun is a safe stand-in.
+                    (_, _, None) => SunPlace::Fixed { lat_deg: 0.0, lon_deg: 0.0 },
+                },
                 start: *start_utc,
                 time_scale: *time_scale,
             },
@@ -146,13 +176,15 @@ impl SunPath {
         }
     }
 
-    /// The sun at simulation time `t` with its clock moved by `shift_s` seconds: real UTC
-    /// seconds for a geographic sun, keyframe seconds for keyframes (the viewer's sun slider).
-    pub fn at_shifted(&self, t: f64, shift_s: f64) -> SunPosition {
+    /// The sun at simulation time `t` for a camera at `camera_m`, with its clock moved by
+    /// `shift_s` seconds: real UTC seconds for a geographic sun, keyframe seconds for
+    /// keyframes (the viewer's sun slider).
+    pub fn at_shifted(&self, t: f64, camera_m: DVec3, shift_s: f64) -> SunPosition {
         match self {
-            SunPath::Geographic { lat_deg, lon_deg, start, time_scale } => {
+            SunPath::Geographic { place, start, time_scale } => {
                 let offset = time::Duration::seconds_f64(t * time_scale + shift_s);
-                solar_position(*lat_deg, *lon_deg, start.saturating_add(offset))
+                let (lat, lon) = place.lat_lon(camera_m);
+                solar_position(lat, lon, start.saturating_add(offset))
             }
             SunPath::Keyframes(keys) => interpolate_keyframes(keys, t + shift_s),
         }
@@ -167,15 +199,10 @@ impl SunPath {
         }
     }
 
-    /// The sun at simulation time `t` seconds.
-    pub fn at(&self, t: f64) -> SunPosition {
-        match self {
-            SunPath::Geographic { lat_deg, lon_deg, start, time_scale } => {
-                let offset = time::Duration::seconds_f64(t * time_scale);
-                solar_position(*lat_deg, *lon_deg, start.saturating_add(offset))
-            }
-            SunPath::Keyframes(keys) => interpolate_keyframes(keys, t),
-        }
+    /// The sun at simulation time `t` seconds for a camera at world position `camera_m`
+    /// (which only a sun that follows the camera reads).
+    pub fn at(&self, t: f64, camera_m: DVec3) -> SunPosition {
+        self.at_shifted(t, camera_m, 0.0)
     }
 }
 
@@ -266,11 +293,11 @@ mod tests {
     fn keyframes_interpolate_along_the_short_arc() {
         let k = |t, az, el| SunKeyframe { t, azimuth_deg: az, elevation_deg: el };
         let path = SunPath::Keyframes(vec![k(0.0, 350.0, 10.0), k(10.0, 10.0, 30.0)]);
-        let mid = path.at(5.0);
+        let mid = path.at(5.0, DVec3::ZERO);
         assert!(mid.azimuth_deg.abs() < 1e-9 || (mid.azimuth_deg - 360.0).abs() < 1e-9, "{mid:?}");
         assert!((mid.elevation_deg - 20.0).abs() < 1e-12);
-        assert_eq!(path.at(-5.0).elevation_deg, 10.0);
-        assert_eq!(path.at(50.0).elevation_deg, 30.0);
+        assert_eq!(path.at(-5.0, DVec3::ZERO).elevation_deg, 10.0);
+        assert_eq!(path.at(50.0, DVec3::ZERO).elevation_deg, 30.0);
     }
 
     #[test]
@@ -284,15 +311,35 @@ mod tests {
     #[test]
     fn shifting_the_clock_moves_a_geographic_sun_by_real_time_and_keyframes_by_their_time() {
         let start = time::macros::datetime!(2026-06-21 06:00 UTC);
-        let path = SunPath::Geographic { lat_deg: 47.0, lon_deg: 8.0, start, time_scale: 60.0 };
+        let path = SunPath::Geographic { place: SunPlace::Fixed { lat_deg: 47.0, lon_deg: 8.0 }, start, time_scale: 60.0 };
         // Two sim seconds at ×60 plus an hour and 58 minutes: 08:00 UTC.
-        let shifted = path.at_shifted(2.0, 118.0 * 60.0);
+        let shifted = path.at_shifted(2.0, DVec3::ZERO, 118.0 * 60.0);
         let direct = solar_position(47.0, 8.0, time::macros::datetime!(2026-06-21 08:00 UTC));
         assert!((shifted.elevation_deg - direct.elevation_deg).abs() < 1e-9);
         assert_eq!(path.shift_range_s(), 43_200.0);
         let k = |t, el| SunKeyframe { t, azimuth_deg: 180.0, elevation_deg: el };
         let keys = SunPath::Keyframes(vec![k(0.0, 10.0), k(10.0, 30.0)]);
-        assert!((keys.at_shifted(2.0, 3.0).elevation_deg - 20.0).abs() < 1e-12);
+        assert!((keys.at_shifted(2.0, DVec3::ZERO, 3.0).elevation_deg - 20.0).abs() < 1e-12);
         assert_eq!(keys.shift_range_s(), 10.0);
+    }
+
+    #[test]
+    fn a_sun_that_follows_the_camera_is_the_sun_of_the_ground_below_it() {
+        // A terrain whose south-west corner is at 36.446° N, 84.414° W; a camera 100 km east
+        // and 50 km north of it sees the sun of that place, not of the corner.
+        let frame = GeoFrame::new(36.446, -84.414, glam::DVec2::ZERO, glam::DVec2::new(200_000.0, 200_000.0));
+        let start = time::macros::datetime!(2026-06-21 22:30 UTC);
+        let path = SunPath::Geographic { place: SunPlace::Camera(frame), start, time_scale: 1.0 };
+        let camera = DVec3::new(100_000.0, 50_000.0, 900.0);
+        let (lat, lon) = frame.to_geo(camera.truncate());
+        let followed = path.at(0.0, camera);
+        let there = solar_position(lat, lon, start);
+        assert!((followed.elevation_deg - there.elevation_deg).abs() < 1e-12);
+        assert!((followed.azimuth_deg - there.azimuth_deg).abs() < 1e-12);
+        // 100 km east is about 1.1° of longitude, 4.5 minutes later in solar time: in the
+        // evening the sun there stands lower than at the corner at the same instant.
+        let corner = path.at(0.0, DVec3::ZERO);
+        let drop = corner.elevation_deg - followed.elevation_deg;
+        assert!((0.4..1.5).contains(&drop), "{drop}");
     }
 }

@@ -211,9 +211,10 @@ impl Session {
         let duration = scene.sim_time(scene.frame_count.saturating_sub(1));
         self.camera.update(dt, duration, &input, &scene.terrain.heightmap);
         let t = self.camera.time_s;
-        let sun = scene.sun.at_shifted(t, self.panel.sun_shift_s);
+        let camera = self.camera.pose(scene.camera.at(t));
+        let sun = scene.sun.at_shifted(t, camera.position, self.panel.sun_shift_s);
         self.panel.sun_deg = (sun.elevation_deg, sun.azimuth_deg);
-        let frame_input = FrameInput { camera: self.camera.pose(scene.camera.at(t)), fov_y_deg: scene.render.fov_y_deg, sim_time_s: t, sun };
+        let frame_input = FrameInput { camera, fov_y_deg: scene.render.fov_y_deg, sim_time_s: t, sun };
         let frame = self.gpu.begin_frame()?;
         let (device, queue) = (&self.gpu.ctx.device, &self.gpu.ctx.queue);
         let mut encoder = device.create_command_encoder(&Default::default());

@@ -10,18 +10,18 @@ use serde::de::{Deserialize, Deserializer, Error};
 use time::OffsetDateTime;
 
 /// Largest world coordinate accepted, metres (a 100,000 km frame: far beyond any terrain).
-const WORLD_LIMIT_M: f64 = 1.0e8;
+pub(super) const WORLD_LIMIT_M: f64 = 1.0e8;
 /// Largest terrain extent, metres.
 const EXTENT_LIMIT_M: f64 = 1.0e7;
 /// Heights outside ±20 km are not terrain.
 const HEIGHT_LIMIT_M: f64 = 20_000.0;
 /// Largest simulation time, seconds (ten days).
-const TIME_LIMIT_S: f64 = 864_000.0;
+pub(super) const TIME_LIMIT_S: f64 = 864_000.0;
 /// Most keyframes in a list.
 const MAX_KEYFRAMES: usize = 50_000;
 
 /// Checks `lo ≤ v ≤ hi` (or `lo < v` when `lo_open`) and that `v` is finite.
-fn in_range(v: f64, lo: f64, hi: f64, lo_open: bool, what: &str) -> Result<f64, String> {
+pub(super) fn in_range(v: f64, lo: f64, hi: f64, lo_open: bool, what: &str) -> Result<f64, String> {
     if !v.is_finite() {
         return Err(format!("{what} must be a finite number, got {v}"));
     }
@@ -54,6 +54,19 @@ bounded_f64!(budget_ms, 0.0, 10_000.0, true, "budget");
 bounded_f64!(distance_m, 100.0, 1.0e6, false, "distance");
 bounded_f64!(fov_deg, 1.0, 150.0, false, "field of view");
 bounded_f64!(exposure, 0.0, 100.0, true, "exposure");
+bounded_f64!(max_gap_s, 0.0, 3_600.0, true, "longest gap");
+
+/// An optional latitude, degrees in [-90, 90].
+pub fn optional_latitude_deg<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    let v = Option::<f64>::deserialize(d)?;
+    v.map(|v| in_range(v, -90.0, 90.0, false, "latitude")).transpose().map_err(D::Error::custom)
+}
+
+/// An optional longitude, degrees in [-180, 180].
+pub fn optional_longitude_deg<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    let v = Option::<f64>::deserialize(d)?;
+    v.map(|v| in_range(v, -180.0, 180.0, false, "longitude")).transpose().map_err(D::Error::custom)
+}
 
 /// Optional flythrough duration, in [0, ten days].
 pub fn optional_duration_s<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {

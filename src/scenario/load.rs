@@ -61,6 +61,22 @@ pub enum ScenarioError {
         /// What is wrong with it.
         message: String,
     },
+    /// A row or the header of a flight track is wrong; the place is in the track file.
+    #[error("{file}:{line}:{col}: column `{column}`: {message} (the track of {path}, field `flythrough.path`)", path = .path.display(), file = .file.display())]
+    Track {
+        /// The scenario file.
+        path: PathBuf,
+        /// The track file, resolved against the scenario's folder.
+        file: PathBuf,
+        /// 1-based line of the track file.
+        line: usize,
+        /// 1-based column of the track file.
+        col: usize,
+        /// The CSV column's name (`header` or `row` for the line as a whole).
+        column: String,
+        /// What is wrong, and what is allowed.
+        message: String,
+    },
     /// A file the scenario refers to does not exist or is not a file.
     #[error("{path}:{line}:{col}: field `{field}`: file {file} not found", path = .path.display(), file = .file.display())]
     MissingFile {
@@ -112,6 +128,11 @@ pub fn load_estimated(path: &Path) -> Result<(Scenario, super::WorkEstimate), Sc
         Err(message) => return Err(ScenarioError::BadFile { path: path.to_owned(), line, col, field, file: resolved, message }),
     }
     scenario.terrain.heightmap = resolved;
+    if let Some(written) = scenario.flythrough.path.clone() {
+        let (keys, resolved) = read_track(&scenario, &written, base, &text, path)?;
+        scenario.flythrough.keyframes = keys;
+        scenario.flythrough.path = Some(resolved);
+    }
     for (k, species) in scenario.species.iter_mut().enumerate() {
         let mut mesh_facts = None;
         if let super::ModelDesc::Mesh { path: mesh, .. } = &mut species.model {
@@ -145,6 +166,33 @@ pub fn load_estimated(path: &Path) -> Result<(Scenario, super::WorkEstimate), Sc
         }
     }
     Ok((scenario, estimate))
+}
+
+/// The keyframes of the flight track `written` (as the scenario names it), and its resolved path.
+fn read_track(scenario: &Scenario, written: &Path, base: &Path, text: &str, path: &Path) -> Result<(Vec<super::CameraKeyframe>, PathBuf), ScenarioError> {
+    use super::track;
+    let resolved = base.join(written);
+    let (line, col) = locate_string(text, &written.to_string_lossy()).unwrap_or((0, 0));
+    let field = "flythrough.path".to_owned();
+    if !resolved.is_file() {
+        return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
+    }
+    let bad = |message: String| ScenarioError::BadFile { path: path.to_owned(), line, col, field: field.clone(), file: resolved.clone(), message };
+    let bytes = std::fs::metadata(&resolved).map_err(|e| bad(e.to_string()))?.len();
+    if bytes > track::MAX_TRACK_BYTES {
+        return Err(bad(format!("{bytes} bytes, more than the {} a track may have", track::MAX_TRACK_BYTES)));
+    }
+    let csv = std::fs::read_to_string(&resolved).map_err(|e| bad(format!("not a text file: {e}")))?;
+    let geo = crate::geo::GeoFrame::of_terrain(&scenario.terrain);
+    let keys = track::parse(&csv, geo.as_ref(), scenario.flythrough.max_gap_s).map_err(|e| ScenarioError::Track {
+        path: path.to_owned(),
+        file: resolved.clone(),
+        line: e.line,
+        col: e.col,
+        column: e.column,
+        message: e.message,
+    })?;
+    Ok((keys, resolved))
 }
 
 /// Checks that span fields: unique species names, trees naming existing species, and bounds
@@ -182,6 +230,19 @@ fn check_references(scenario: &Scenario, text: &str, path: &Path) -> Result<(), 
         if !scenario.species.iter().any(|s| s.name == layer.species) {
             let earlier = scenario.forest[..k].iter().filter(|o| o.species == layer.species).count();
             return Err(invalid_at(&format!("\"{}\"", layer.species), earlier, format!("forest[{k}].species"), format!("no species named {:?}", layer.species)));
+        }
+    }
+    let f = &scenario.flythrough;
+    match (f.keyframes.is_empty(), f.path.is_some()) {
+        (true, false) => return Err(invalid("flythrough:", "flythrough".into(), "give camera keyframes, (keyframes: [...]), or a recorded flight, Track(path: \"flight.csv\")".into())),
+        (false, true) => return Err(invalid("path:", "flythrough.path".into(), "give keyframes or a track's path, not both".into())),
+        _ => {}
+    }
+    if let super::SunDesc::Geographic { lat_deg, lon_deg, .. } = &scenario.sun {
+        match (lat_deg, lon_deg) {
+            (Some(_), None) | (None, Some(_)) => return Err(invalid("Geographic", "sun".into(), "give both lat_deg and lon_deg, or neither to follow the camera".into())),
+            (None, None) if scenario.terrain.geo.is_none() => return Err(invalid("Geographic", "sun".into(), "a sun without lat_deg and lon_deg follows the camera, which needs terrain.geo: the heightmap's place on the Earth".into())),
+            _ => {}
         }
     }
     let streamed = streamed_trees(scenario);

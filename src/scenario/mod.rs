@@ -7,6 +7,7 @@
 mod check;
 pub mod estimate;
 mod load;
+pub mod track;
 mod trees;
 
 pub use check::{check_image_size, parse_utc};
@@ -79,6 +80,22 @@ pub struct TerrainDesc {
     /// Heightmap cells per mesh chunk side: a power of two from 8 to 256.
     #[serde(default = "default_chunk_cells", deserialize_with = "check::chunk_cells")]
     pub chunk_cells: u32,
+    /// Where the heightmap's south-west corner lies on the Earth. With it, flight tracks may
+    /// be written in latitude and longitude and a geographic sun may follow the camera.
+    #[serde(default)]
+    pub geo: Option<GeoDesc>,
+}
+
+/// A place on the Earth (WGS 84), degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeoDesc {
+    /// Latitude in degrees, north positive, in [-90, 90].
+    #[serde(deserialize_with = "check::latitude_deg")]
+    pub lat_deg: f64,
+    /// Longitude in degrees, east positive, in [-180, 180].
+    #[serde(deserialize_with = "check::longitude_deg")]
+    pub lon_deg: f64,
 }
 
 fn default_chunk_cells() -> u32 {
@@ -91,12 +108,14 @@ fn default_chunk_cells() -> u32 {
 pub enum SunDesc {
     /// Computed from a place and a time with NOAA's solar position algorithm.
     Geographic {
-        /// Latitude in degrees, north positive, in [-90, 90].
-        #[serde(deserialize_with = "check::latitude_deg")]
-        lat_deg: f64,
-        /// Longitude in degrees, east positive, in [-180, 180].
-        #[serde(deserialize_with = "check::longitude_deg")]
-        lon_deg: f64,
+        /// Latitude in degrees, north positive, in [-90, 90]. Left out with `lon_deg`, the
+        /// sun is computed where the camera is, through `terrain.geo`.
+        #[serde(default, deserialize_with = "check::optional_latitude_deg")]
+        lat_deg: Option<f64>,
+        /// Longitude in degrees, east positive, in [-180, 180]. Left out with `lat_deg`, the
+        /// sun follows the camera.
+        #[serde(default, deserialize_with = "check::optional_longitude_deg")]
+        lon_deg: Option<f64>,
         /// UTC time at simulation time 0, RFC 3339 (e.g. "2026-06-21T17:00:00Z").
         #[serde(deserialize_with = "check::rfc3339")]
         start_utc: OffsetDateTime,
@@ -129,9 +148,14 @@ pub struct SunKeyframe {
     pub elevation_deg: f64,
 }
 
-/// The camera's flythrough: keyframes at simulation times, and the fixed timestep.
+/// The camera's flythrough: keyframes at simulation times, or a recorded flight track, and the
+/// fixed timestep.
+///
+/// Written `(keyframes: [...])`, or `Track(path: "flight.csv")` to replay a flight log. RON
+/// checks a struct's name only where the text gives one, so naming this struct `Track` lets
+/// both spellings parse into one type; exactly one of `keyframes` and `path` must be given.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Track", deny_unknown_fields)]
 pub struct FlythroughDesc {
     /// Fixed timestep in seconds: frame k is drawn at simulation time k·dt. In [0.0001, 1].
     #[serde(default = "default_dt_s", deserialize_with = "check::dt_s")]
@@ -140,9 +164,21 @@ pub struct FlythroughDesc {
     #[serde(default, deserialize_with = "check::optional_duration_s")]
     pub duration_s: Option<f64>,
     /// Camera keyframes, at least one, with strictly increasing times. Between them the camera
-    /// follows a Catmull-Rom spline.
-    #[serde(deserialize_with = "check::camera_keyframes")]
+    /// follows a Catmull-Rom spline. With a track, its rows once the scenario is loaded.
+    #[serde(default, deserialize_with = "check::camera_keyframes")]
     pub keyframes: Vec<CameraKeyframe>,
+    /// A recorded flight to replay, a CSV file relative to the scenario (see `track`): its rows
+    /// become the keyframes. Once loaded, the resolved path.
+    #[serde(default)]
+    pub path: Option<PathBuf>,
+    /// Longest time between two rows of the track, seconds, in (0, 3600]; a longer gap is an
+    /// error rather than a spline guessed across it. Default: 2.
+    #[serde(default = "default_max_gap_s", deserialize_with = "check::max_gap_s")]
+    pub max_gap_s: f64,
+}
+
+fn default_max_gap_s() -> f64 {
+    2.0
 }
 
 fn default_dt_s() -> f64 {
@@ -330,7 +366,11 @@ impl Scenario {
         let f = &self.flythrough;
         let sun = match &self.sun {
             SunDesc::Geographic { lat_deg, lon_deg, start_utc, time_scale } => format!(
-                "geographic {lat_deg:.4}°, {lon_deg:.4}° from {} (×{time_scale})",
+                "geographic {} from {} (×{time_scale})",
+                match (lat_deg, lon_deg) {
+                    (Some(lat), Some(lon)) => format!("{lat:.4}°, {lon:.4}°"),
+                    _ => "where the camera is".to_owned(),
+                },
                 start_utc
                     .format(&time::format_description::well_known::Rfc3339)
                     .unwrap_or_default()
@@ -338,7 +378,7 @@ impl Scenario {
             SunDesc::Keyframes(k) => format!("{} keyframes", k.len()),
         };
         format!(
-            "scenario {name}\n  terrain   {hm} over {sx:.0} × {sy:.0} m, heights {h0:.0}..{h1:.0} m, origin ({ox:.0}, {oy:.0})\n  sun       {sun}\n  flythrough {nk} keyframes, {dur:.2} s at dt {dt:.5} s = {nf} frames\n  render    {w}×{h}, budget {b:.2} ms, draw distance {dd:.0} m",
+            "scenario {name}\n  terrain   {hm} over {sx:.0} × {sy:.0} m, heights {h0:.0}..{h1:.0} m, origin ({ox:.0}, {oy:.0}){geo}\n  sun       {sun}\n  flythrough {nk} {source}, {dur:.2} s at dt {dt:.5} s = {nf} frames\n  render    {w}×{h}, budget {b:.2} ms, draw distance {dd:.0} m",
             name = self.name,
             hm = t.heightmap.display(),
             sx = t.size_m.0,
@@ -348,6 +388,11 @@ impl Scenario {
             ox = t.origin_m.0,
             oy = t.origin_m.1,
             nk = f.keyframes.len(),
+            source = match &f.path {
+                Some(p) => format!("rows of track {}", p.display()),
+                None => "keyframes".to_owned(),
+            },
+            geo = t.geo.map_or_else(String::new, |g| format!(", south-west corner at {:.5}°, {:.5}°", g.lat_deg, g.lon_deg)),
             dur = f.duration(),
             dt = f.dt_s,
             nf = f.frame_count(),
