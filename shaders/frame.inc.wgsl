@@ -190,6 +190,12 @@ fn tonemap(x: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(1.0) - exp(-x * frame.exposure);
 }
 
+// The sky's radiance at elevation sine `up` ≥ 0, without the sun: the sky pass draws it and
+// water reflects it. Same as lighting::sky_radiance.
+fn sky_radiance(up: f32) -> vec3<f32> {
+    return mix(frame.sky_horizon.rgb, frame.sky_zenith.rgb, pow(up, 0.45));
+}
+
 // Haze along a view ray, towards the horizon colour. Same as lighting::apply_haze.
 fn apply_haze(radiance: vec3<f32>, distance: f32) -> vec3<f32> {
     let t = exp(-distance * frame.haze_per_m);

@@ -16,7 +16,7 @@ fn fs_main(in: FullScreenOut) -> @location(0) vec4<f32> {
     let up = dir.z;
     var radiance: vec3<f32>;
     if (up >= 0.0) {
-        radiance = mix(frame.sky_horizon.rgb, frame.sky_zenith.rgb, pow(up, 0.45));
+        radiance = sky_radiance(up);
     } else {
         // Below the horizon (beyond the terrain): haze darkening towards the nadir.
         radiance = frame.sky_horizon.rgb * mix(1.0, 0.55, smoothstep(0.0, 0.4, -up));

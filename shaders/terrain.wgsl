@@ -24,6 +24,8 @@ struct TerrainParams {
 
 // The far forest: 1 where the scatter puts trees on the terrain (src/render/canopy.rs).
 override CANOPY: u32 = 0u;
+// 1 where the terrain holds water (terrain.sea_level_m).
+override WATER: u32 = 0u;
 
 // Keep in sync with `CanopyUniforms` in src/render/canopy.rs: one lane per coverage channel.
 struct Canopy {
@@ -198,20 +200,57 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>)
     return mix(floor, crowns, w * c / max(1.0 - (1.0 - w) * c, 1e-4));
 }
 
+// Water (terrain.sea_level_m), flat: a Fresnel mirror of the sky, the sun's glitter on a
+// wind-roughened surface, and the dark water body lit by the sun and the sky. Keep in sync
+// with lighting::shade_water.
+const WATER_ALBEDO: vec3<f32> = vec3<f32>(0.010, 0.022, 0.030);
+// Cox & Munk's (1954) mean square slope of the sea for a 3 m/s wind: 0.003 + 0.00512·3.
+const WATER_SLOPE_VARIANCE: f32 = 0.01836;
+
+// Schlick's approximation of water's Fresnel reflectance (0.02 at normal incidence).
+fn water_fresnel(cos_theta: f32) -> f32 {
+    let m = 1.0 - clamp(cos_theta, 0.0, 1.0);
+    return 0.02 + 0.98 * m * m * m * m * m;
+}
+
+// Radiance leaving water towards the eye (unit `to_eye`), with the sun's visibility
+// `sun_visible`. The glitter is Cox & Munk's: E·F·p(slope) / (4·cos θv·cos⁴ β), with p the
+// Gaussian of the facet slopes that mirror the sun into the eye.
+fn shade_water(to_eye: vec3<f32>, sun_visible: f32) -> vec3<f32> {
+    let l = frame.sun_dir.xyz;
+    let mu_v = max(to_eye.z, 1e-3);
+    let reflected = water_fresnel(mu_v) * sky_radiance(mu_v);
+    let h = normalize(to_eye + l);
+    let cos_b = max(h.z, 1e-3);
+    let cos2 = cos_b * cos_b;
+    let slopes = exp(-(1.0 - cos2) / (cos2 * WATER_SLOPE_VARIANCE)) / (PI * WATER_SLOPE_VARIANCE * cos2 * cos2);
+    let glitter = frame.sun_irradiance.rgb * (water_fresnel(dot(to_eye, h)) * slopes * sun_visible / (4.0 * mu_v));
+    let body = WATER_ALBEDO * (1.0 - water_fresnel(mu_v)) * (frame.sun_irradiance.rgb * (max(l.z, 0.0) * sun_visible) + frame.sky_irradiance.rgb) / PI;
+    return reflected + glitter + body;
+}
+
 @fragment
 fn fs_shade(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let in = ground_at(pixel.ndc, textureLoad(scene_depth, vec2<i32>(pixel.position.xy), 0));
-    let n = normalize(textureSample(normals, normal_sampler, in.uv).xyz);
+    // w: the samples' water flags, filtered: the shore lies where they reach one half.
+    let normal_water = textureSample(normals, normal_sampler, in.uv);
+    let n = normalize(normal_water.xyz);
     let altitude = (in.height - terrain.height_min) * terrain.height_inv_range;
     let albedo = terrain_albedo(altitude, n.z);
     // Lambert sun plus the part of the sky a tilted surface sees: lighting::shade_terrain.
+    let visibility = cascade_visibility(in.shadow_near, in.shadow_far);
     var radiance: vec3<f32>;
     if (CANOPY == 1u) {
-        radiance = forest_on_ground(in, n, albedo, cascade_visibility(in.shadow_near, in.shadow_far));
+        radiance = forest_on_ground(in, n, albedo, visibility);
     } else {
-        let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * cascade_visibility(in.shadow_near, in.shadow_far).x);
+        let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * visibility.x);
         let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z));
         radiance = albedo * (sun + sky) / PI;
     }
-    return vec4<f32>(tonemap(apply_haze(radiance, length(in.rel_pos))), 1.0);
+    let distance = length(in.rel_pos);
+    if (WATER == 1u) {
+        let water = smoothstep(0.4, 0.6, normal_water.w);
+        radiance = mix(radiance, shade_water(-in.rel_pos / max(distance, 1e-3), visibility.x), water);
+    }
+    return vec4<f32>(tonemap(apply_haze(radiance, distance)), 1.0);
 }

@@ -97,6 +97,39 @@ pub fn shade_terrain(light: &Lighting, n: Vec3, albedo: Vec3) -> Vec3 {
     albedo * (sun + sky) / std::f32::consts::PI
 }
 
+/// The sky's radiance at elevation sine `up` ≥ 0, without the sun. Same as `sky_radiance` in
+/// frame.inc.wgsl.
+pub fn sky_radiance(light: &Lighting, up: f32) -> Vec3 {
+    light.sky_horizon.lerp(light.sky_zenith, up.max(0.0).powf(0.45))
+}
+
+/// Water's diffuse albedo under its surface: deep, clear water returns little.
+pub const WATER_ALBEDO: Vec3 = Vec3::new(0.010, 0.022, 0.030);
+/// Cox & Munk's (1954) mean square slope of the sea for a 3 m/s wind: 0.003 + 0.00512·3.
+pub const WATER_SLOPE_VARIANCE: f32 = 0.01836;
+
+/// Schlick's approximation of water's Fresnel reflectance (0.02 at normal incidence).
+pub fn water_fresnel(cos_theta: f32) -> f32 {
+    let m = 1.0 - cos_theta.clamp(0.0, 1.0);
+    0.02 + 0.98 * m.powi(5)
+}
+
+/// Radiance leaving flat water towards the eye (unit `to_eye`, pointing up and away from the
+/// water), with the sun's visibility `sun_visible`: the sky mirrored by Fresnel, the sun's
+/// glitter after Cox & Munk, E·F·p(slope) / (4·cos θv·cos⁴ β), and the water body's diffuse
+/// light. Same as `shade_water` in terrain.wgsl.
+pub fn shade_water(light: &Lighting, to_eye: Vec3, sun_visible: f32) -> Vec3 {
+    let l = light.sun_dir;
+    let mu_v = to_eye.z.max(1e-3);
+    let reflected = sky_radiance(light, mu_v) * water_fresnel(mu_v);
+    let h = (to_eye + l).normalize();
+    let cos2 = h.z.max(1e-3).powi(2);
+    let slopes = (-(1.0 - cos2) / (cos2 * WATER_SLOPE_VARIANCE)).exp() / (std::f32::consts::PI * WATER_SLOPE_VARIANCE * cos2 * cos2);
+    let glitter = light.sun_irradiance * (water_fresnel(to_eye.dot(h)) * slopes * sun_visible / (4.0 * mu_v));
+    let body = WATER_ALBEDO * (1.0 - water_fresnel(mu_v)) * (light.sun_irradiance * (l.z.max(0.0) * sun_visible) + light.sky_irradiance) / std::f32::consts::PI;
+    reflected + glitter + body
+}
+
 /// Haze along a view ray of `distance` metres (Koschmieder: contrast falls to 2% at the
 /// visibility distance).
 pub fn apply_haze(light: &Lighting, radiance: Vec3, distance: f32, visibility_m: f32) -> Vec3 {

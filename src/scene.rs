@@ -212,10 +212,13 @@ fn build_species(scenario: &Scenario, k: usize) -> Result<Species, SceneError> {
 
 /// The trees the scenario places one by one, standing on `terrain`.
 fn build_trees(scenario: &Scenario, terrain: &Terrain) -> Vec<Tree> {
-    scenario
-        .trees
-        .iter()
-        .map(|t| {
+    let (on_land, in_water): (Vec<_>, Vec<_>) = scenario.trees.iter().enumerate().partition(|(_, t)| !terrain.heightmap.water_at(DVec2::from(t.position)));
+    for (k, t) in &in_water {
+        tracing::warn!("trees[{k}] ({}) stands in water at ({:.1}, {:.1}): not drawn", t.species, t.position.0, t.position.1);
+    }
+    on_land
+        .into_iter()
+        .map(|(_, t)| {
             let species = scenario.species.iter().position(|s| s.name == t.species).expect("validated");
             let xy = DVec2::from(t.position);
             Tree {

@@ -1,5 +1,6 @@
 //! Seeded, reproducible mutation fuzzing of what `sylva check` reads: scenario text, and the
-//! files a scenario refers to (heightmap, mask, OBJ, MTL and texture) truncated or corrupt.
+//! files a scenario refers to (heightmap, mask, OBJ, MTL, texture and flight track) truncated or
+//! corrupt.
 //! Every case must come back as a scene or as an error (exit 2 on the command line): a panic,
 //! or a case that takes more than 5 s, fails the test and is written to
 //! `tests/bad_scenarios/fuzz/`, whose files are run again first on every later run.
@@ -155,7 +156,8 @@ fn twenty_thousand_mutated_scenarios_load_or_fail_cleanly() {
     assert!(ok > 0, "some mutations keep it valid");
 }
 
-/// A scenario that refers to a heightmap, a mask, an OBJ with its MTL and texture, in a folder
+/// A scenario that refers to a heightmap, a mask, an OBJ with its MTL and texture and a flight
+/// track, in a folder
 /// of its own; returns its path and the referenced files.
 fn referencing_scenario(dir: &Path) -> (PathBuf, Vec<PathBuf>) {
     std::fs::create_dir_all(dir).unwrap();
@@ -178,15 +180,17 @@ fn referencing_scenario(dir: &Path) -> (PathBuf, Vec<PathBuf>) {
     std::fs::write(dir.join("tree.mtl"), "newmtl bark\nKd 0.5 0.4 0.3\nmap_Kd bark.png\n").unwrap();
     let obj = "mtllib tree.mtl\nv 0 0 0\nv 1 0 0\nv 0 0 1\nv 0 1 1\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl bark\nf 1/1 2/2 3/3\nf 1/1 3/3 4/2\n";
     std::fs::write(dir.join("tree.obj"), obj).unwrap();
+    let track = "t_s,lat_deg,lon_deg,alt_m,heading_deg,pitch_deg,roll_deg\n0,45.0005,7.005,175,0,-20,0\n0.5,45.0007,7.005,174,2,-20,1\n1.5,45.0010,7.005,172,4,-19,0\n";
+    std::fs::write(dir.join("flight.csv"), track).unwrap();
     let scenario = r#"Scenario(
-    terrain: (heightmap: "height.png", size_m: (800.0, 800.0), height_range_m: (0.0, 100.0)),
-    sun: Keyframes([(t: 0.0, azimuth_deg: 200.0, elevation_deg: 35.0)]),
-    flythrough: (keyframes: [(t: 0.0, position: (400.0, 60.0, 175.0), look: At((400.0, 420.0, 50.0)))]),
+    terrain: (heightmap: "height.png", size_m: (800.0, 800.0), height_range_m: (0.0, 100.0), geo: (lat_deg: 45.0, lon_deg: 7.0)),
+    sun: Geographic(start_utc: "2026-06-21T10:00:00Z"),
+    flythrough: Track(path: "flight.csv"),
     species: [(name: "tree", height_m: 8.0, model: Mesh(path: "tree.obj"))],
     forest: [(species: "tree", density_per_ha: 20.0, seed: 1, mask: "mask.png")],
 )"#;
     std::fs::write(dir.join("scene.ron"), scenario).unwrap();
-    (dir.join("scene.ron"), vec![height, mask, dir.join("tree.obj"), dir.join("tree.mtl"), tex])
+    (dir.join("scene.ron"), vec![height, mask, dir.join("tree.obj"), dir.join("tree.mtl"), tex, dir.join("flight.csv")])
 }
 
 #[test]

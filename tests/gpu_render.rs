@@ -158,6 +158,53 @@ fn flat_ground_under_a_known_sun_has_the_known_colour() {
     assert!(img.pixels().all(|p| (0..3).all(|i| p[i].abs_diff(centre[i]) <= 1)), "uniform ground");
 }
 
+/// A sea (terrain 10 m below its water level) seen under a known sun has the colour
+/// `lighting::shade_water` gives on the CPU: straight down, the sky's Fresnel mirror and the
+/// water body; looking at the sun's mirror point, its glitter. Land beside it is not water.
+#[test]
+fn flat_water_under_a_known_sun_has_the_known_colour() {
+    let render_desc = RenderDesc { visibility_m: 1.0e6, ..RenderDesc::default() };
+    let sun = SunPosition { azimuth_deg: 180.0, elevation_deg: 30.0 };
+    let light = lighting::lighting(&sun);
+    let want = |to_eye: Vec3, distance: f32| -> [f32; 3] {
+        let hazed = lighting::apply_haze(&light, lighting::shade_water(&light, to_eye, 1.0), distance, render_desc.visibility_m as f32);
+        let display = lighting::tonemap(hazed, lighting::BASE_EXPOSURE);
+        std::array::from_fn(|i| srgb_encode(display[i]) * 255.0)
+    };
+    let mut sea = Heightmap::from_rows_north_first(1, 1, &[90.0], DVec2::ZERO, DVec2::splat(10_000.0));
+    sea.flood(100.0);
+    let scene = scene_of(Terrain::from_heightmap(sea, 32), (90.0, 100.0), sun_at(180.0, 30.0), render_desc.clone());
+    let cases = [
+        // Straight down from 500 m: the mirror shows the zenith sky.
+        ("nadir", CameraPose { position: DVec3::new(5_000.0, 5_000.0, 600.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 }, Vec3::Z, 500.0),
+        // Looking south 30° down, towards the sun: the centre pixel sees the sun's mirror point.
+        ("glitter", CameraPose { position: DVec3::new(5_000.0, 8_000.0, 400.0), heading_deg: 180.0, pitch_deg: -30.0, roll_deg: 0.0 }, Vec3::new(0.0, 0.75_f32.sqrt(), 0.5), 600.0),
+    ];
+    let mut centres = Vec::new();
+    for (name, camera, to_eye, distance) in cases {
+        let img = render(&scene, &input(camera, sun));
+        let centre = img.get_pixel(SIZE.0 / 2, SIZE.1 / 2);
+        let want = want(to_eye, distance);
+        if (0..3).any(|i| (f32::from(centre[i]) - want[i]).abs() > 1.5) {
+            img.save(out_dir().join(format!("water-{name}-actual.png"))).unwrap();
+        }
+        for i in 0..3 {
+            assert!((f32::from(centre[i]) - want[i]).abs() <= 1.5, "{name}, channel {i}: got {centre:?}, want {want:?}");
+        }
+        centres.push(centre.0);
+    }
+    assert!(centres[1][0] > centres[0][0] + 100, "the glitter outshines the nadir mirror: {centres:?}");
+    // Water is blue-green and dark; the same ground above the water level is land (green).
+    assert!(centres[0][2] > centres[0][0], "{centres:?}");
+    let land = Heightmap::from_rows_north_first(1, 1, &[100.5], DVec2::ZERO, DVec2::splat(10_000.0));
+    let mut on_land = land.clone();
+    on_land.flood(100.0);
+    let scene = scene_of(Terrain::from_heightmap(on_land, 32), (90.0, 110.0), sun_at(180.0, 30.0), render_desc.clone());
+    let dry = render(&scene, &input(cases[0].1, sun));
+    let plain = render(&scene_of(Terrain::from_heightmap(land, 32), (90.0, 110.0), sun_at(180.0, 30.0), render_desc), &input(cases[0].1, sun));
+    assert!(dry == plain, "ground above the water level draws as it does without water");
+}
+
 #[test]
 fn a_flight_100_km_from_the_origin_renders_as_cleanly_as_at_the_origin() {
     // Terrain only: the scattered forest is anchored to the world, so moving the terrain

@@ -148,7 +148,7 @@ impl CoverageMap {
                 let xy = self.origin + (DVec2::new(i as f64, j as f64) + 0.5) * self.texel_m;
                 let (z, slope) = (hm.height_at(xy), hm.slope_deg_at(xy));
                 for l in layers {
-                    if !(l.altitude_m.0..=l.altitude_m.1).contains(&z) || !(l.slope_deg.0..=l.slope_deg.1).contains(&slope) {
+                    if !(l.altitude_m.0..=l.altitude_m.1).contains(&z) || !(l.slope_deg.0..=l.slope_deg.1).contains(&slope) || hm.water_at(xy) {
                         continue;
                     }
                     let uv = (xy - hm.origin) / hm.size();

@@ -124,7 +124,7 @@ pub fn tile_trees(layer: &ScatterLayer, index: usize, hm: &Heightmap, tile: (i64
         }
         let z = hm.height_at(xy);
         let slope = hm.slope_deg_at(xy);
-        if !(layer.altitude_m.0..=layer.altitude_m.1).contains(&z) || !(layer.slope_deg.0..=layer.slope_deg.1).contains(&slope) {
+        if !(layer.altitude_m.0..=layer.altitude_m.1).contains(&z) || !(layer.slope_deg.0..=layer.slope_deg.1).contains(&slope) || hm.water_at(xy) {
             continue;
         }
         if let Some(mask) = &layer.mask {
@@ -263,5 +263,21 @@ mod tests {
             assert!(t.base.is_finite() && t.height.is_finite());
         }
         assert!(hm.slope_deg_at(DVec2::splat(50.0)) > 89.9);
+    }
+
+    #[test]
+    fn water_holds_no_tree_and_the_land_keeps_its_density() {
+        // A coast: heights fall from 40 m in the east to −40 m in the west; water up to 0 m, so
+        // the shore runs north-south through the middle.
+        let rows: Vec<f32> = (0..21).flat_map(|_| (0..21).map(|i| (i as f32 - 10.0) * 4.0)).collect();
+        let mut hm = Heightmap::from_rows_north_first(21, 21, &rows, DVec2::ZERO, DVec2::splat(2_000.0));
+        hm.flood(0.0);
+        let l = ScatterLayer { altitude_m: (-1e4, 1e4), ..layer(300.0) };
+        let trees = trees_in_region(std::slice::from_ref(&l), &hm, DVec2::ZERO, DVec2::splat(2_000.0));
+        assert!(trees.iter().all(|t| !hm.water_at(t.base.truncate()) && t.base.x > 1_050.0), "a tree in the water");
+        // The shore lies halfway between the last water sample (x = 1,000 m, 0 m high) and the
+        // first dry one: the 190 ha east of x = 1,050 m hold their 300 trees/ha.
+        let want = 300.0 * 190.0;
+        assert!((trees.len() as f64 - want).abs() < 0.05 * want, "{} trees on 190 ha of land", trees.len());
     }
 }

@@ -50,6 +50,8 @@ pub struct TerrainPass {
     /// The host's depth target last shaded from, and its bind group (made again when the host
     /// hands in another).
     depth_group: Option<(wgpu::TextureView, wgpu::BindGroup)>,
+    /// Whether the terrain holds water, which the shading pipeline then compiles in.
+    water: bool,
     params: wgpu::Buffer,
     params_data: TerrainUniforms,
     /// The heightmap's south-west corner, metres.
@@ -170,7 +172,9 @@ impl TerrainPass {
         };
         let heights = texture("terrain heights", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&hm.heights), 4);
         let snorm = |v: f32| (v.clamp(-1.0, 1.0) * 127.0).round() as i8;
-        let normal_texels: Vec<i8> = hm.normals().iter().flat_map(|n| [snorm(n.x), snorm(n.y), snorm(n.z), 0]).collect();
+        // w: 1 for water samples (terrain.sea_level_m), filtered by the sampler into the shore.
+        let water = (0..hm.heights.len()).any(|k| hm.is_water_sample(k));
+        let normal_texels: Vec<i8> = hm.normals().iter().enumerate().flat_map(|(k, n)| [snorm(n.x), snorm(n.y), snorm(n.z), if hm.is_water_sample(k) { 127 } else { 0 }]).collect();
         let normals = texture("terrain normals", wgpu::TextureFormat::Rgba8Snorm, bytemuck::cast_slice(&normal_texels), 4);
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("terrain normals"),
@@ -254,7 +258,7 @@ impl TerrainPass {
                 count: None,
             }],
         });
-        let pipelines = TerrainPipelines::new(device, frame_layout, &layout, &depth_layout, format, shaders, canopy.drawn);
+        let pipelines = TerrainPipelines::new(device, frame_layout, &layout, &depth_layout, format, shaders, canopy.drawn, water);
         let view = ChunkSet::new(device, terrain);
         let shadow = std::array::from_fn(|_| ChunkSet::new(device, terrain));
         texture_bytes += canopy.texture_bytes;
@@ -273,6 +277,7 @@ impl TerrainPass {
             shadow,
             texture_bytes,
             canopy,
+            water,
         }
     }
 
@@ -290,7 +295,7 @@ impl TerrainPass {
         format: wgpu::TextureFormat,
         shaders: &ShaderSet,
     ) -> TerrainPipelines {
-        let new = TerrainPipelines::new(device, frame_layout, &self.layout, &self.depth_layout, format, shaders, self.canopy.drawn);
+        let new = TerrainPipelines::new(device, frame_layout, &self.layout, &self.depth_layout, format, shaders, self.canopy.drawn, self.water);
         std::mem::replace(&mut self.pipelines, new)
     }
 

@@ -26,6 +26,7 @@ impl TerrainPipelines {
         format: wgpu::TextureFormat,
         shaders: &ShaderSet,
         canopy: bool,
+        water: bool,
     ) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("terrain"),
@@ -77,7 +78,8 @@ impl TerrainPipelines {
             bind_group_layouts: &[Some(frame_layout), Some(terrain_layout), Some(depth_layout)],
             immediate_size: 0,
         });
-        let constants = [("CANOPY", if canopy { 1.0 } else { 0.0 })];
+        let flag = |on: bool| if on { 1.0 } else { 0.0 };
+        let constants = [("CANOPY", flag(canopy)), ("WATER", flag(water))];
         let color_targets = [Some(wgpu::ColorTargetState::from(format))];
         let shade = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("terrain shade"),
@@ -94,8 +96,9 @@ impl TerrainPipelines {
                 bias: Default::default(),
             }),
             multisample: wgpu::MultisampleState::default(),
-            // The canopy layer is compiled in only where a forest is on the map: llvmpipe runs
-            // both sides of a branch, so a uniform switch would cost every scene.
+            // The canopy layer is compiled in only where a forest is on the map, and water only
+            // where the terrain holds some: llvmpipe runs both sides of a branch, so a uniform
+            // switch would cost every scene.
             fragment: Some(wgpu::FragmentState {
                 module: &module,
                 entry_point: Some("fs_shade"),

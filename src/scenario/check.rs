@@ -84,6 +84,12 @@ pub fn extent_m<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Error>
     Ok((x, y))
 }
 
+/// An optional height, metres within ±20 km.
+pub fn optional_height_m<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    let v = Option::<f64>::deserialize(d)?;
+    v.map(|v| in_range(v, -HEIGHT_LIMIT_M, HEIGHT_LIMIT_M, false, "sea level")).transpose().map_err(D::Error::custom)
+}
+
 /// Height range (min, max) with min ≤ max, both within ±20 km.
 pub fn height_range_m<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Error> {
     let (lo, hi) = <(f64, f64)>::deserialize(d)?;

@@ -84,6 +84,10 @@ pub struct TerrainDesc {
     /// be written in latitude and longitude and a geographic sun may follow the camera.
     #[serde(default)]
     pub geo: Option<GeoDesc>,
+    /// Water level, metres: terrain at or below it is drawn as water, flat at this height,
+    /// lit by the sun and the sky, and holds no tree. Within ±20 km. Default: none.
+    #[serde(default, deserialize_with = "check::optional_height_m")]
+    pub sea_level_m: Option<f64>,
 }
 
 /// A place on the Earth (WGS 84), degrees.

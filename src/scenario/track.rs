@@ -26,6 +26,9 @@ pub const MAX_TRACK_BYTES: u64 = 128 << 20;
 /// keyframe and in the camera path).
 pub const MAX_TRACK_ROWS: usize = 1_000_000;
 
+/// Most columns a track's header may name (a flight recorder's log has a few dozen).
+pub const MAX_TRACK_COLUMNS: usize = 64;
+
 /// What is wrong with a track, and where: 1-based line and column of the file, and the column's
 /// name.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,8 +57,12 @@ struct Columns {
 
 impl Columns {
     fn from_header(line: usize, header: &str) -> Result<Self, TrackError> {
-        let names: Vec<String> = header.split(',').map(|n| n.trim().to_ascii_lowercase()).collect();
         let err = |message: String| TrackError { line, col: 1, column: "header".into(), message };
+        let count = header.split(',').count();
+        if count > MAX_TRACK_COLUMNS {
+            return Err(err(format!("{count} columns, more than the {MAX_TRACK_COLUMNS} a track may have")));
+        }
+        let names: Vec<String> = header.split(',').map(|n| n.trim().to_ascii_lowercase()).collect();
         for (i, n) in names.iter().enumerate() {
             if names[..i].contains(n) {
                 return Err(err(format!("column {n:?} is named twice")));
@@ -89,7 +96,7 @@ fn split_row(text: &str) -> Vec<(usize, &str)> {
     let mut col = 1;
     text.split(',')
         .map(|field| {
-            let start = col + field.len() - field.trim_start().len();
+            let start = col + field.chars().count() - field.trim_start().chars().count();
             col += field.chars().count() + 1;
             (start, field.trim())
         })
@@ -275,6 +282,7 @@ mod tests {
         assert!(err("t_s,lat_deg,lon_deg,alt_m,heading_deg\n").message.contains("pitch_deg"));
         assert!(err("t_s,x_m,y_m,z_m,lat_deg,heading_deg,pitch_deg\n").message.contains("not both"));
         assert!(err("t_s,t_s,x_m,y_m,z_m,heading_deg,pitch_deg\n").message.contains("twice"));
+        assert!(err(&",".repeat(100_000)).message.contains("more than the 64"));
         let no_geo = parse("t_s,lat_deg,lon_deg,alt_m,heading_deg,pitch_deg\n0,1,2,3,4,5\n", None, 2.0).unwrap_err();
         assert!(no_geo.message.contains("terrain.geo"), "{}", no_geo.message);
     }

@@ -54,6 +54,8 @@ pub struct Heightmap {
     pub origin: DVec2,
     /// Distance between neighbouring samples, metres (x east-west, y north-south).
     pub spacing: DVec2,
+    /// The water level, metres, once [`Heightmap::flood`] has raised every sample below it to it.
+    pub sea_level: Option<f32>,
 }
 
 impl Heightmap {
@@ -77,7 +79,7 @@ impl Heightmap {
             }
         }
         let spacing = DVec2::new(size.x / (w - 1) as f64, size.y / (h - 1) as f64);
-        Heightmap { width: w, height: h, heights, origin, spacing }
+        Heightmap { width: w, height: h, heights, origin, spacing, sea_level: None }
     }
 
     /// Loads a 16-bit greyscale PNG: sample 0 is `min_m`, 65535 is `max_m`.
@@ -112,6 +114,33 @@ impl Heightmap {
         let scale = (max_m - min_m) / 65535.0;
         let rows: Vec<f32> = luma.as_raw().iter().map(|&v| (min_m + f64::from(v) * scale) as f32).collect();
         Ok(Self::from_rows_north_first(width as usize, height as usize, &rows, origin, size))
+    }
+
+    /// Fills the terrain with water up to `sea_level` metres: every sample below it is raised
+    /// to it, so the sea is flat, and it is remembered as water.
+    pub fn flood(&mut self, sea_level: f32) {
+        for h in &mut self.heights {
+            *h = h.max(sea_level);
+        }
+        self.sea_level = Some(sea_level);
+    }
+
+    /// Whether sample `k` (row-major, south row first) is water: at or below the water level.
+    pub fn is_water_sample(&self, k: usize) -> bool {
+        self.sea_level.is_some_and(|s| self.heights[k] <= s)
+    }
+
+    /// Whether a world position is water: the samples' water flags interpolated bilinearly
+    /// reach one half there. The shader draws the shore at the same line.
+    pub fn water_at(&self, world: DVec2) -> bool {
+        if self.sea_level.is_none() {
+            return false;
+        }
+        let (i, j, fx, fy) = self.cell(world);
+        let w = |di: usize, dj: usize| if self.is_water_sample((j + dj) * self.width + i + di) { 1.0 } else { 0.0 };
+        let south = w(0, 0) * (1.0 - fx) + w(1, 0) * fx;
+        let north = w(0, 1) * (1.0 - fx) + w(1, 1) * fx;
+        south * (1.0 - fy) + north * fy >= 0.5
     }
 
     /// Height of sample (i, j), indices clamped to the grid.
@@ -293,5 +322,17 @@ mod tests {
             assert!(n.is_finite() && (n.length() - 1.0).abs() < 1e-5);
         }
         assert!(hm.slope_deg(1, 1) > 89.0);
+    }
+
+    #[test]
+    fn flooding_flattens_the_sea_and_draws_the_shore_halfway_between_samples() {
+        // Three samples west to east, 100 m apart: −20 m, 5 m, 30 m; water level 10 m.
+        let mut hm = Heightmap::from_rows_north_first(3, 1, &[-20.0, 5.0, 30.0], DVec2::ZERO, DVec2::new(200.0, 100.0));
+        assert!(!hm.water_at(DVec2::new(0.0, 50.0)), "no water without a level");
+        hm.flood(10.0);
+        assert_eq!((hm.sample(0, 0), hm.sample(1, 0), hm.sample(2, 0)), (10.0, 10.0, 30.0));
+        assert!(hm.is_water_sample(0) && hm.is_water_sample(1) && !hm.is_water_sample(2));
+        assert!(hm.water_at(DVec2::new(149.0, 50.0)) && !hm.water_at(DVec2::new(151.0, 50.0)));
+        assert_eq!(hm.height_at(DVec2::new(60.0, 50.0)), 10.0, "the sea is flat");
     }
 }

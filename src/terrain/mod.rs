@@ -21,13 +21,16 @@ pub struct Terrain {
 impl Terrain {
     /// Loads the heightmap a terrain description names (already resolved by the scenario).
     pub fn load(desc: &TerrainDesc) -> Result<Self, HeightmapError> {
-        let heightmap = Heightmap::load_png(
+        let mut heightmap = Heightmap::load_png(
             &desc.heightmap,
             desc.height_range_m.0,
             desc.height_range_m.1,
             DVec2::from(desc.origin_m),
             DVec2::from(desc.size_m),
         )?;
+        if let Some(sea) = desc.sea_level_m {
+            heightmap.flood(sea as f32);
+        }
         Ok(Self::from_heightmap(heightmap, desc.chunk_cells))
     }
 
