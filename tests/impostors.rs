@@ -405,3 +405,69 @@ fn trees_are_lit_through_their_crowns_with_a_hot_spot_and_their_neighbours_shade
     let in_forest = mean_luma(&render(&f, TreeMode::Hybrid, &side));
     assert!(in_forest < 0.95 * alone, "in a dense forest ({in_forest:.0}) darker than alone ({alone:.0})");
 }
+
+/// A tree of two materials, written as an OBJ, its MTL and three PNGs: a trunk of brown bark
+/// (`map_Kd bark.png`) and two crossed leaf cards of green leaves (`map_Kd leaves.png`) cut
+/// out by a checker mask (`map_d leaves_mask.png`, 2×2-texel squares).
+fn two_material_tree() -> Species {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("two_material_tree");
+    std::fs::create_dir_all(&dir).unwrap();
+    image::RgbaImage::from_pixel(8, 8, image::Rgba([150, 95, 50, 255])).save(dir.join("bark.png")).unwrap();
+    image::RgbaImage::from_pixel(8, 8, image::Rgba([45, 160, 35, 255])).save(dir.join("leaves.png")).unwrap();
+    image::GrayImage::from_fn(8, 8, |x, y| image::Luma([if (x / 2 + y / 2) % 2 == 0 { 255 } else { 0 }])).save(dir.join("leaves_mask.png")).unwrap();
+    std::fs::write(dir.join("tree.mtl"), "newmtl bark\nKd 1 1 1\nmap_Kd bark.png\nnewmtl leaves\nKd 1 1 1\nmap_Kd leaves.png\nmap_d leaves_mask.png\n").unwrap();
+    let mut obj = String::from("mtllib tree.mtl\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n");
+    let mut quad = |obj: &mut String, corners: [[f32; 3]; 4], first: usize| {
+        for c in corners {
+            obj.push_str(&format!("v {} {} {}\n", c[0], c[1], c[2]));
+        }
+        let v = |k: usize| first + k;
+        obj.push_str(&format!("f {}/1 {}/2 {}/3\nf {}/1 {}/3 {}/4\n", v(0), v(1), v(2), v(0), v(2), v(3)));
+    };
+    obj.push_str("usemtl bark\n");
+    // The trunk: four sides of a 0.12-wide box, 0.6 tall.
+    let (w, h) = (0.06, 0.6);
+    let sides = [[[-w, -w], [w, -w]], [[w, -w], [w, w]], [[w, w], [-w, w]], [[-w, w], [-w, -w]]];
+    for (k, [a, b]) in sides.iter().enumerate() {
+        quad(&mut obj, [[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], h], [a[0], a[1], h]], 1 + 4 * k);
+    }
+    obj.push_str("usemtl leaves\n");
+    quad(&mut obj, [[-0.4, 0.0, 0.45], [0.4, 0.0, 0.45], [0.4, 0.0, 1.0], [-0.4, 0.0, 1.0]], 17);
+    quad(&mut obj, [[0.0, -0.4, 0.45], [0.0, 0.4, 0.45], [0.0, 0.4, 1.0], [0.0, -0.4, 1.0]], 21);
+    std::fs::write(dir.join("tree.obj"), obj).unwrap();
+    let mut model = sylva::forest::obj::load_obj(&dir.join("tree.obj"), UpAxis::Z, glam::Vec3::ONE).unwrap();
+    sylva::forest::occlusion::compute_occlusion(&mut model);
+    Species { name: "two-material".into(), model, companion_files: Vec::new() }
+}
+
+/// Pixels whose colour is bark (red over green) and leaves (green over red).
+fn bark_and_leaves(c: &Capture) -> (usize, usize) {
+    let (r, g) = (|p: &image::Rgba<u8>| f32::from(p[0]), |p: &image::Rgba<u8>| f32::from(p[1]));
+    let bark = c.image.pixels().filter(|p| r(p) > 1.25 * g(p) && r(p) > 20.0).count();
+    let leaves = c.image.pixels().filter(|p| g(p) > 1.6 * r(p) && g(p) > 20.0).count();
+    (bark, leaves)
+}
+
+/// Bark and leaves each keep their own texture, in the mesh and in its impostor, and the
+/// leaves' map_d cuts them out. With one texture for both materials, as before (the file's
+/// first, the bark's), the leaves drew brown and whole: no pixel was leaves.
+#[test]
+fn a_two_material_tree_renders_its_bark_and_leaves_in_their_own_colours() {
+    let f = fixture(two_material_tree());
+    let input = view_from(&f.scene, DVec3::new(1.0, -0.35, 0.2));
+    let mesh = render(&f, TreeMode::Geometry, &input);
+    let impostor = render(&f, TreeMode::Hybrid, &input);
+    let (mesh_bark, mesh_leaves) = bark_and_leaves(&mesh);
+    let (imp_bark, imp_leaves) = bark_and_leaves(&impostor);
+    let m = compare(&mesh, &impostor, radius_m(&f));
+    eprintln!("bark / leaf pixels: mesh {mesh_bark} / {mesh_leaves}, hybrid {imp_bark} / {imp_leaves}; covered {}; {m:?}", covered(&mesh));
+    let files = format!("{}, {}", save_on_failure("two-material-mesh", &mesh), save_on_failure("two-material-hybrid", &impostor));
+    assert!(mesh_bark > 30 && mesh_leaves > 300, "the mesh: {mesh_bark} bark, {mesh_leaves} leaf pixels ({files})");
+    assert!(imp_bark as f64 > 0.5 * mesh_bark as f64 && imp_leaves as f64 > 0.7 * mesh_leaves as f64, "the impostor: {imp_bark} bark, {imp_leaves} leaf pixels ({files})");
+    // The checker mask takes half of each card: the leaves cover about half the pixels that
+    // two whole cards of the same size would.
+    let leaf_texels = f.scene.species[0].model.texture.pixels().filter(|p| p[1] > 100 && p[0] < 100).collect::<Vec<_>>();
+    let cut = leaf_texels.iter().filter(|p| p[3] == 0).count() as f64 / leaf_texels.len() as f64;
+    assert!((0.4..0.6).contains(&cut), "map_d cuts out {cut} of the leaves' texels");
+    assert!(m.iou > 0.7, "{m:?} ({files})");
+}

@@ -1,5 +1,6 @@
 //! Tree species: models from sylva's generator or from OBJ files, with their self-occlusion.
 
+pub mod atlas;
 pub mod canopy;
 pub mod model;
 pub mod obj;

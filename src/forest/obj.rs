@@ -29,9 +29,13 @@ pub enum ModelError {
     },
 }
 
+/// Largest side of a material texture sylva decodes (its header is read first).
+pub const MAX_TEXTURE_SIDE: u32 = 8192;
+
 /// Loads an OBJ (triangulated), converting `up` to z up, normalised to height 1. Faces
-/// without a material get `color`; a material's diffuse colour and diffuse texture are used
-/// (the first diffuse texture of the file serves all its textured materials).
+/// without a material get `color`; each material keeps its diffuse colour and its own diffuse
+/// texture (`map_Kd`), with alpha from its `map_d` where it has one, else from the texture's
+/// alpha. The textures are packed into one (see `atlas`).
 pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, ModelError> {
     let unreadable = |p: &Path, e: &dyn std::fmt::Display| ModelError::Unreadable { path: p.to_owned(), message: e.to_string() };
     let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
@@ -59,13 +63,16 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
     if triangles == 0 || triangles > MAX_TRIANGLES {
         return Err(ModelError::TriangleCount { path: path.to_owned(), triangles });
     }
-    let mut texture = None;
-    for m in &materials {
-        if let Some(name) = m.diffuse_texture.as_deref().filter(|_| texture.is_none()) {
-            let file = dir.join(name);
-            texture = Some(image::open(&file).map_err(|e| unreadable(&file, &e))?.to_rgba8());
+    // Each material's texture, and its tile in the atlas.
+    let mut textures = Vec::new();
+    let mut tile_of = vec![None; materials.len()];
+    for (k, m) in materials.iter().enumerate() {
+        if let Some(t) = material_texture(dir, m)? {
+            tile_of[k] = Some(textures.len());
+            textures.push(t);
         }
     }
+    let (texture, tiles) = super::atlas::pack(&textures);
     let mut mesh = MeshBuilder::default();
     for model in &models {
         let m = &model.mesh;
@@ -73,7 +80,8 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
         let albedo = material.and_then(|mat| mat.diffuse).map_or(color, Vec3::from);
         let vertices = m.positions.len() / 3;
         // A texture coordinate per vertex, or none: a damaged file can hold fewer.
-        let textured = texture.is_some() && material.is_some_and(|mat| mat.diffuse_texture.is_some()) && m.texcoords.len() >= 2 * vertices;
+        let tile = m.material_id.and_then(|i| tile_of.get(i).copied().flatten()).map(|t| tiles[t]).filter(|_| m.texcoords.len() >= 2 * vertices);
+        let textured = tile.is_some();
         if let Some(&bad) = m.indices.iter().find(|&&i| i as usize >= vertices) {
             return Err(unreadable(path, &format!("a face of `{}` refers to vertex {} of its {vertices}", model.name, bad + 1)));
         }
@@ -83,17 +91,45 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
                 UpAxis::Y => Vec3::new(p[0], -p[2], p[1]),
                 UpAxis::Z => Vec3::new(p[0], p[1], p[2]),
             };
-            let uv = if textured { [m.texcoords[2 * k], 1.0 - m.texcoords[2 * k + 1]] } else { [0.0, 0.0] };
+            let uv = tile.map_or([0.0, 0.0], |t| t.map([m.texcoords[2 * k], 1.0 - m.texcoords[2 * k + 1]]));
             mesh.vertex(p, uv, albedo, textured);
         }
         for t in m.indices.chunks_exact(3) {
             mesh.triangle(base + t[0], base + t[1], base + t[2]);
         }
     }
-    let texture = texture.unwrap_or_else(|| image::RgbaImage::from_pixel(1, 1, image::Rgba([255; 4])));
     let mut model = mesh.finish(texture);
     model.normalize();
     Ok(model)
+}
+
+/// A material's texture: its diffuse texture (white where it has none), with the alpha of its
+/// dissolve texture (`map_d`, by luminance) where it has one; None without either.
+fn material_texture(dir: &Path, m: &tobj::Material) -> Result<Option<image::RgbaImage>, ModelError> {
+    let open = |name: &str| -> Result<image::DynamicImage, ModelError> {
+        let file = dir.join(name);
+        let unreadable = |e: &dyn std::fmt::Display| ModelError::Unreadable { path: file.clone(), message: e.to_string() };
+        let (w, h) = image::image_dimensions(&file).map_err(|e| unreadable(&e))?;
+        if w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
+            return Err(unreadable(&format!("{w}×{h} texels, more than {MAX_TEXTURE_SIDE} on a side")));
+        }
+        image::open(&file).map_err(|e| unreadable(&e))
+    };
+    let colour = m.diffuse_texture.as_deref().map(open).transpose()?.map(|i| i.to_rgba8());
+    let alpha = m.dissolve_texture.as_deref().map(open).transpose()?.map(|i| i.to_luma8());
+    Ok(match (colour, alpha) {
+        (None, None) => None,
+        (Some(c), None) => Some(c),
+        (colour, Some(a)) => {
+            let mut c = colour.unwrap_or_else(|| image::RgbaImage::from_pixel(a.width(), a.height(), image::Rgba([255; 4])));
+            // The mask at the colour's size, so that each texel takes the mask under it.
+            let a = if a.dimensions() == c.dimensions() { a } else { image::imageops::resize(&a, c.width(), c.height(), image::imageops::FilterType::Triangle) };
+            for (p, q) in c.pixels_mut().zip(a.pixels()) {
+                p[3] = q[0];
+            }
+            Some(c)
+        }
+    })
 }
 
 /// Checks that every colour of the MTL file `mtl` (its `bytes`: `Ka`, `Kd`, `Ks`, `Ke`) has
@@ -114,7 +150,7 @@ fn check_material_colours(mtl: &Path, bytes: &[u8]) -> Result<(), ModelError> {
 }
 
 /// The files an OBJ draws on besides itself: its material libraries (`mtllib`) and their
-/// diffuse textures (`map_Kd`), resolved as [`load_obj`] resolves them (against the OBJ's
+/// diffuse and dissolve textures (`map_Kd`, `map_d`), resolved as [`load_obj`] resolves them (against the OBJ's
 /// folder). Files that cannot be read are listed but not looked into: a watcher should still
 /// see them appear.
 pub fn companion_files(obj: &Path) -> Vec<PathBuf> {
@@ -132,7 +168,7 @@ pub fn companion_files(obj: &Path) -> Vec<PathBuf> {
             .collect()
     };
     let libraries = names(obj, "mtllib");
-    let textures: Vec<PathBuf> = libraries.iter().flat_map(|mtl| names(mtl, "map_Kd")).collect();
+    let textures: Vec<PathBuf> = libraries.iter().flat_map(|mtl| [names(mtl, "map_Kd"), names(mtl, "map_d")].concat()).collect();
     libraries.into_iter().chain(textures).collect()
 }
 
@@ -164,7 +200,9 @@ mod tests {
         let m = load_obj(&dir.join("card.obj"), UpAxis::Z, Vec3::ONE).unwrap();
         assert_eq!(companion_files(&dir.join("card.obj")), [dir.join("card.mtl"), dir.join("leaf.png")]);
         std::fs::remove_dir_all(&dir).ok();
-        assert_eq!(m.texture.dimensions(), (4, 2));
+        // The leaf texture, 4×2 with a border of its edge, packed into an 8×4 atlas.
+        assert_eq!(m.texture.dimensions(), (8, 4));
+        assert!(m.texture.pixels().any(|p| p.0 == [10, 200, 30, 255]));
         assert_eq!(m.triangle_count(), 2);
         let textured: Vec<_> = m.vertices.iter().filter(|v| v.textured > 0.5).collect();
         assert!(!textured.is_empty() && textured.iter().all(|v| v.albedo == [0.5, 0.8, 0.2]));
