@@ -108,6 +108,22 @@ pub enum Command {
         #[arg(long, value_parser = parse_region, allow_hyphen_values = true)]
         region: Option<(f64, f64, f64, f64)>,
     },
+    /// Print what a flight of the scenario will build and run, and what it leaves out and why,
+    /// without rendering: passes, pipelines, tree modes, light fields, GPU memory, and per
+    /// range of frames the passes skipped.
+    Plan {
+        /// The scenario file (RON).
+        scenario: PathBuf,
+        /// Image size WxH, overriding the scenario's (the view's aspect decides what is seen).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<(u32, u32)>,
+        /// How trees are drawn, as for `fly`.
+        #[arg(long, value_parser = TreeMode::parse)]
+        trees: Option<TreeMode>,
+        /// Light field cache folder [default: $SYLVA_CACHE or cache/lightfields].
+        #[arg(long)]
+        cache: Option<PathBuf>,
+    },
     /// Export the flythrough as a flight track (CSV) that `flythrough: Track(path: ...)`
     /// replays: latitude, longitude and altitude where the terrain has `geo`, else metres.
     Track {

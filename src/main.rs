@@ -30,12 +30,14 @@ fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
 /// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
 /// need, through the cache: what every flythrough host starts with. `out_dir_for` checks the
 /// run's flags against the scene and names its output folder, before the GPU starts.
+type Flight = (Scene, gpu::GpuContext, Vec<sylva::lightfield::LightFieldBake>, PathBuf, Vec<sylva::budget::LightFieldUse>);
+
 fn open_flight(
     scenario: &Path,
     adapter: Option<&str>,
     cache: Option<PathBuf>,
     out_dir_for: impl FnOnce(&Scene) -> anyhow::Result<PathBuf>,
-) -> anyhow::Result<(Scene, gpu::GpuContext, Vec<sylva::lightfield::LightFieldBake>, PathBuf)> {
+) -> anyhow::Result<Flight> {
     let (_, scene) = load_scene(scenario)?;
     let out_dir = out_dir_for(&scene)?;
     writable_dir(&out_dir)?;
@@ -47,8 +49,9 @@ fn open_flight(
     } else {
         cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))?
     };
+    let uses = cooked.iter().map(|c| sylva::budget::LightFieldUse { species: c.species.clone(), from_cache: c.report.from_cache }).collect();
     let lightfields = cooked.into_iter().map(|c| c.bake).collect();
-    Ok((scene, ctx, lightfields, out_dir))
+    Ok((scene, ctx, lightfields, out_dir, uses))
 }
 
 /// Makes the output folder `dir` and checks that a file can be written in it, before any
@@ -76,7 +79,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             let from_env = shard_from_env.then(|| sylva::budget::FrameSelection::from_env(|k| std::env::var(k).ok())).transpose().map_err(InputError)?;
             let frames = from_env.or(shard).or(frames);
             let out = resume.or(out);
-            let (scene, ctx, lightfields, out_dir) = open_flight(&scenario, adapter.as_deref(), cache, |s| {
+            let (scene, ctx, lightfields, out_dir, light_fields) = open_flight(&scenario, adapter.as_deref(), cache, |s| {
                 // Checked before the GPU starts: a range past the flythrough's end is a wrong flag.
                 if let Some(sylva::budget::FrameSelection::Range(a, _)) = frames
                     && a >= s.frame_count
@@ -91,7 +94,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             if let Err(e) = ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::SeqCst)) {
                 tracing::warn!("cannot catch SIGINT and SIGTERM ({e}): an interrupted run will leave no budget.json");
             }
-            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees, resume: resuming, looped, stop: Some(stop) };
+            let opts = FlyOptions { out_dir: out_dir.clone(), frames, size, write_png: !no_png, progress: true, trees, resume: resuming, looped, stop: Some(stop), light_fields };
             let report = fly(&ctx, &scene, &lightfields, &opts).context("flythrough failed")?;
             println!("{}", report.summary_text());
             let [first, end] = report.frame_range.unwrap_or_default();
@@ -148,7 +151,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             println!("wrote report.json, report.md and error_vs_time.svg to {}", out_dir.display());
         }
         Command::Report { kind: ReportKind::AgainstGeometry { scenario, out, frames, size, trees, cache, adapter } } => {
-            let (scene, ctx, lightfields, out_dir) =
+            let (scene, ctx, lightfields, out_dir, _) =
                 open_flight(&scenario, adapter.as_deref(), cache, |s| Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name).join("against-geometry"))))?;
             if !scene.draws_trees() {
                 return Err(anyhow::Error::new(InputError(format!("{}: the scenario draws no trees to measure", scenario.display()))));
@@ -183,6 +186,13 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             }
             std::fs::write(&csv, out).with_context(|| csv.display().to_string())?;
             println!("wrote {} trees in [{:.0}, {:.0}]..[{:.0}, {:.0}] to {}", trees.len(), lo.x, lo.y, hi.x, hi.y, csv.display());
+        }
+        Command::Plan { scenario, size, trees, cache } => {
+            let (_, estimate) = scenario::load_estimated(&scenario)?;
+            let (_, scene) = load_scene(&scenario)?;
+            let size = size.unwrap_or(scene.render.size);
+            let mode = trees.unwrap_or(scene.render.trees);
+            print!("{}", sylva::app::plan::describe(&scene, &estimate, mode, size, Some(&cache.unwrap_or_else(default_cache_dir))));
         }
         Command::Track { scenario, csv, rate_hz } => {
             let loaded = scenario::load_file(&scenario)?;

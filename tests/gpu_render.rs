@@ -594,7 +594,7 @@ fn a_recording_starts_with_the_whole_forest_of_its_first_view() {
     let mut scene = Scene::build(&sylva::scenario::load_file(&path).unwrap()).unwrap();
     scene.bake.resolution = 64;
     let out = out_dir().join("first-frame");
-    let opts = sylva::app::fly::FlyOptions { out_dir: out.clone(), frames: Some(sylva::budget::FrameSelection::First(4)), size: Some(SIZE), write_png: true, progress: false, trees: None, resume: false, looped: false, stop: None };
+    let opts = sylva::app::fly::FlyOptions { out_dir: out.clone(), frames: Some(sylva::budget::FrameSelection::First(4)), size: Some(SIZE), write_png: true, progress: false, trees: None, resume: false, looped: false, stop: None, light_fields: Vec::new() };
     sylva::app::fly::fly(gpu(), &scene, &lightfields(&scene), &opts).unwrap();
     let frames = sylva::budget::read_frame_log(&out.join("frames.jsonl")).unwrap();
     // The camera holds still: frame 3, with every tile long made, is the settled view.

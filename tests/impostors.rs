@@ -417,7 +417,7 @@ fn two_material_tree() -> Species {
     image::GrayImage::from_fn(8, 8, |x, y| image::Luma([if (x / 2 + y / 2) % 2 == 0 { 255 } else { 0 }])).save(dir.join("leaves_mask.png")).unwrap();
     std::fs::write(dir.join("tree.mtl"), "newmtl bark\nKd 1 1 1\nmap_Kd bark.png\nnewmtl leaves\nKd 1 1 1\nmap_Kd leaves.png\nmap_d leaves_mask.png\n").unwrap();
     let mut obj = String::from("mtllib tree.mtl\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n");
-    let mut quad = |obj: &mut String, corners: [[f32; 3]; 4], first: usize| {
+    let quad = |obj: &mut String, corners: [[f32; 3]; 4], first: usize| {
         for c in corners {
             obj.push_str(&format!("v {} {} {}\n", c[0], c[1], c[2]));
         }

@@ -38,6 +38,8 @@ pub struct FlyOptions {
     pub looped: bool,
     /// Set (by a SIGINT or SIGTERM handler) to stop after the frame in flight.
     pub stop: Option<Arc<AtomicBool>>,
+    /// The light fields the renderer was given and where each came from, for `budget.json`.
+    pub light_fields: Vec<crate::budget::LightFieldUse>,
 }
 
 /// Why a flythrough stopped.
@@ -189,9 +191,8 @@ impl<'a> Flight<'a> {
     /// adapter has them.
     pub fn new(ctx: &'a GpuContext, scene: &'a Scene, lightfields: &[LightFieldBake], size: (u32, u32), trees: Option<TreeMode>, statistics: bool) -> Self {
         let (device, queue) = (&ctx.device, &ctx.queue);
-        let mut renderer = Renderer::new(device, queue, scene, lightfields, COLOR_FORMAT);
         let trees_mode = trees.unwrap_or(scene.render.trees);
-        renderer.set_tree_mode(device, trees_mode);
+        let renderer = Renderer::with_tree_mode(device, queue, scene, lightfields, COLOR_FORMAT, trees_mode);
         let timer = if statistics { GpuTimer::with_statistics(device, queue) } else { GpuTimer::new(device, queue) };
         if timer.is_none() {
             tracing::warn!("the adapter has no timestamp queries: GPU times are reported as 0");
@@ -338,6 +339,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         frame_range: Some([start, end]),
         host: crate::budget::host_name(),
         merged_from: Vec::new(),
+        resources: crate::budget::Resources { pipelines: Vec::new(), light_fields: opts.light_fields.clone() },
     };
     let mut log = FrameLog::create(&log_path).map_err(write_err(&log_path))?;
     write_budget(&budget_path, &header, &log_path)?;
@@ -392,6 +394,7 @@ pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts
         bar.inc(1);
     }
     bar.finish_and_clear();
+    header.resources.pipelines = flight.renderer.pipeline_names();
     header.summary = log.finish();
     header.interrupted = interrupted;
     write_budget(&budget_path, &header, &log_path)?;

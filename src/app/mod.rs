@@ -7,6 +7,7 @@ pub mod fly;
 pub mod free_camera;
 pub mod headless;
 pub mod live;
+pub mod plan;
 pub mod viewer;
 pub mod viewer_panel;
 mod viewer_session;

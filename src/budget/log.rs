@@ -170,6 +170,7 @@ mod tests {
             frame_range: Some([0, 5]),
             host: Some("a".into()),
             merged_from: Vec::new(),
+            resources: Default::default(),
         }
     }
 

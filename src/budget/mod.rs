@@ -182,6 +182,27 @@ pub struct BudgetHeader {
     /// The parts a merged report was joined from (`sylva budget merge`); empty for one run.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub merged_from: Vec<MergedPart>,
+    /// What the run built: its pipelines and light fields (`sylva plan` says which beforehand).
+    #[serde(default)]
+    pub resources: Resources,
+}
+
+/// The GPU resources a run built, as `budget.json` records them.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct Resources {
+    /// Every render pipeline compiled, by name (e.g. `forest hybrid near`, `terrain shade`).
+    pub pipelines: Vec<String>,
+    /// Every light field the run used, with where it came from.
+    pub light_fields: Vec<LightFieldUse>,
+}
+
+/// One species' light field in a run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LightFieldUse {
+    /// The species.
+    pub species: String,
+    /// Loaded from the cache (true) or baked (false).
+    pub from_cache: bool,
 }
 
 /// The content of `budget.json`: the header's fields and every frame. `fly` writes it from its

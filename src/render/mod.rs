@@ -19,7 +19,7 @@ mod terrain_pipelines;
 mod uniforms;
 
 pub use shaders::{all as shader_sources, source as shader_source, views_include, ShaderSet};
-pub use plan::RenderPlan;
+pub use plan::{pipelines_for, trees_may_be_in_view, RenderPlan};
 pub use targets::{DepthTarget, RenderTargets, DEPTH_FORMAT};
 pub(crate) use targets::{begin_scene_pass, frame_texture, DepthUse};
 pub use terrain::TerrainStats;
@@ -142,6 +142,19 @@ impl Renderer {
         lightfields: &[LightFieldBake],
         color_format: wgpu::TextureFormat,
     ) -> Self {
+        Self::with_tree_mode(device, queue, scene, lightfields, color_format, scene.render.trees)
+    }
+
+    /// [`Renderer::new`], drawing trees as `mode` instead of the scenario's: only `mode`'s
+    /// pipelines are compiled (`fly --trees`).
+    pub fn with_tree_mode(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        lightfields: &[LightFieldBake],
+        color_format: wgpu::TextureFormat,
+        mode: crate::scenario::TreeMode,
+    ) -> Self {
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("frame"),
             entries: &[
@@ -207,7 +220,7 @@ impl Renderer {
         let sky = sky::SkyPass::new(device, &frame_layout, color_format, &shaders);
         let forest = scene
             .draws_trees()
-            .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields, shaders.clone()));
+            .then(|| forest::ForestPass::new(device, queue, &frame_layout, color_format, scene, lightfields, shaders.clone(), mode));
         let canopy_map = CoverageMap::for_scene(scene);
         let canopy = canopy_layer(device, queue, &canopy_map, forest.as_ref());
         let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders, canopy);
@@ -228,7 +241,7 @@ impl Renderer {
             canopy_map,
             forest,
             tiles: Default::default(),
-            settings: scene.render.clone(),
+            settings: RenderDesc { trees: mode, ..scene.render.clone() },
             plan,
             frame_layout,
             color_format,
@@ -282,6 +295,15 @@ impl Renderer {
     /// The passes this renderer records, and what it left out.
     pub fn plan(&self) -> &RenderPlan {
         &self.plan
+    }
+
+    /// Every render pipeline compiled so far, by name, sorted (see [`plan::pipelines_for`]).
+    pub fn pipeline_names(&self) -> Vec<String> {
+        let (canopy, water) = self.terrain.shading_features();
+        let mut names = plan::base_pipelines(canopy, water);
+        names.extend(self.forest.as_ref().map_or_else(Vec::new, forest::ForestPass::pipeline_names));
+        names.sort();
+        names
     }
 
     /// Replaces the view settings (draw distance, haze, exposure, impostor parameters…); a
@@ -379,7 +401,9 @@ impl Renderer {
         passes.push(("terrain", depth));
         passes.push(("terrain_shade", shade));
         let mut trees_by_mode = Vec::new();
-        if let Some(forest) = &mut self.forest {
+        // No tree in view, no forest pass: once its pipelines have drawn (the first frame
+        // warms them up with a tree behind the camera), a frame without trees skips it.
+        if let Some(forest) = self.forest.as_mut().filter(|f| trees_drawn > 0 || !f.is_warm()) {
             let probes = pass_probes(timer.as_deref_mut(), ["forest", "forest_light"]);
             let ([work, light], by_mode) = forest.record(&self.device, encoder, targets, &self.frame_bind_group, probes, false);
             passes.push(("forest", work));

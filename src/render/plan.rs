@@ -40,17 +40,45 @@ fn lod_tiers(render: &crate::scenario::RenderDesc) -> String {
     out
 }
 
+/// The terrain's and the sky's pipelines, by name: `terrain shade` carries the features
+/// compiled into it.
+pub(crate) fn base_pipelines(canopy: bool, water: bool) -> Vec<String> {
+    let mut shade = String::from("terrain shade");
+    for (on, what) in [(canopy, " +canopy"), (water, " +water")] {
+        if on {
+            shade += what;
+        }
+    }
+    vec!["sky".into(), "terrain depth".into(), "terrain shadow".into(), shade]
+}
+
+/// The render pipelines a renderer of `scene` compiles when it draws trees as `mode`, by name,
+/// sorted, without a device: what `sylva plan` prints and `budget.json` records after a run.
+pub fn pipelines_for(scene: &Scene, mode: crate::scenario::TreeMode) -> Vec<String> {
+    // As the renderer builds it: the scatter's coverage, with the forest pass's far-field
+    // statistics (none without trees drawn).
+    let canopy = scene.draws_trees() && !scene.forest.is_empty() && crate::forest::canopy::CoverageMap::for_scene(scene).total().iter().any(|&t| t > 0.0);
+    let water = (0..scene.terrain.heightmap.heights.len()).any(|k| scene.terrain.heightmap.is_water_sample(k));
+    let mut names = base_pipelines(canopy, water);
+    if scene.draws_trees() {
+        // Every species has a light field: the renderer gets one per species.
+        names.extend(super::forest::planned_names(mode, &scene.render.impostor, false));
+    }
+    names.sort();
+    names
+}
+
 impl RenderPlan {
     /// The plan for `scene` with `lightfields` light fields.
-    pub(super) fn for_scene(scene: &Scene, lightfields: usize) -> RenderPlan {
+    pub fn for_scene(scene: &Scene, lightfields: usize) -> RenderPlan {
         let hm = &scene.terrain.heightmap;
         let chunks = &scene.terrain.chunks;
         // The terrain's depth, then its light where that depth holds ground.
         let mut passes = vec!["terrain", "terrain_shade"];
         let mut omitted = Vec::new();
         if scene.draws_trees() {
-            passes.insert(0, "shadow");
-            omitted.push("shadow pass only in frames with the sun above the horizon".to_owned());
+            passes.splice(0..0, ["shadow", "shadow_far"]);
+            omitted.push("shadow passes only in frames with the sun above the horizon, each cascade's only when its map needs drawing".to_owned());
         } else {
             omitted.push("no shadow pass: nothing casts shadows without trees".to_owned());
         }
@@ -85,4 +113,43 @@ impl RenderPlan {
             ),
         }
     }
+}
+
+/// Whether any tree of `scene` may be in view of `input` in a picture of `aspect`: a placed
+/// tree whose box meets the view, or a forest tile within the forest distance that can hold
+/// trees and meets it. Conservative: where it answers false, the forest pass draws nothing and
+/// is skipped; where true, trees may still all be culled or faded.
+pub fn trees_may_be_in_view(scene: &Scene, input: &crate::render::FrameInput, aspect: f64) -> bool {
+    use crate::forest::scatter::{expected_count, TILE_M};
+    use glam::{DVec2, DVec3};
+    let draw = scene.render.draw_distance_m;
+    let frustum = crate::terrain::Frustum::from_view_proj(super::uniforms::culling_view_proj(input, aspect, draw));
+    let eye = input.camera.position;
+    let placed = scene.trees.iter().any(|t| {
+        let r = DVec3::new(t.height, t.height, 0.0);
+        frustum.intersects_box(t.base - r - eye, t.base + DVec3::new(t.height, t.height, 1.5 * t.height) - eye)
+    });
+    if placed || !scene.streams_forest() {
+        return placed;
+    }
+    let hm = &scene.terrain.heightmap;
+    let reach = scene.render.forest_distance_m.min(draw);
+    let tallest = scene.tallest_tree_m();
+    let (lo, hi) = ((eye.truncate() - DVec2::splat(reach)) / TILE_M, (eye.truncate() + DVec2::splat(reach)) / TILE_M);
+    for ty in lo.y.floor() as i64..=hi.y.floor() as i64 {
+        for tx in lo.x.floor() as i64..=hi.x.floor() as i64 {
+            let a = DVec2::new(tx as f64, ty as f64) * TILE_M;
+            let b = a + DVec2::splat(TILE_M);
+            let on_terrain = b.x > hm.origin.x && b.y > hm.origin.y && a.x < hm.origin.x + hm.size().x && a.y < hm.origin.y + hm.size().y;
+            if !on_terrain || expected_count(&scene.forest, a, b) <= 0.0 {
+                continue;
+            }
+            let (g0, g1) = hm.height_bounds_in(a, b);
+            let (box_lo, box_hi) = (a.extend(f64::from(g0)) - eye, b.extend(f64::from(g1) + tallest) - eye);
+            if frustum.intersects_box(box_lo, box_hi) {
+                return true;
+            }
+        }
+    }
+    false
 }

@@ -22,7 +22,7 @@ impl Renderer {
         let new_forest = changes.species_list || scene.draws_trees() != self.forest.is_some();
         if new_forest {
             self.forest = scene.draws_trees().then(|| {
-                forest::ForestPass::new(device, queue, &self.frame_layout, self.color_format, scene, lightfields, self.shaders.clone())
+                forest::ForestPass::new(device, queue, &self.frame_layout, self.color_format, scene, lightfields, self.shaders.clone(), scene.render.trees)
             });
         } else if let Some(forest) = &mut self.forest {
             for &k in &changes.species {

@@ -281,6 +281,11 @@ impl TerrainPass {
         }
     }
 
+    /// Whether the shading pipeline has the canopy layer and water compiled in.
+    pub fn shading_features(&self) -> (bool, bool) {
+        (self.canopy.drawn, self.water)
+    }
+
     /// Bytes of the terrain's textures.
     pub fn texture_bytes(&self) -> u64 {
         self.texture_bytes

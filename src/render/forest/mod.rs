@@ -8,7 +8,7 @@ mod light;
 mod pipelines;
 mod prepare;
 
-pub(super) use pipelines::{wanted_far, wanted_mid};
+pub(super) use pipelines::{planned_names, wanted_far, wanted_mid};
 use instances::{instance_layout, InstanceList};
 use super::shaders::ShaderSet;
 use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
@@ -174,6 +174,7 @@ impl ForestPass {
         scene: &Scene,
         lightfields: &[LightFieldBake],
         shaders: Arc<ShaderSet>,
+        mode: TreeMode,
     ) -> Self {
         let model_layout = model_bind_group_layout(device);
         let lightfield_layout = textures::bind_group_layout(device);
@@ -213,7 +214,7 @@ impl ForestPass {
         for s in scene.species.iter().skip(lightfields.len()) {
             tracing::warn!("species {} has no light field: its trees are not drawn", s.name);
         }
-        pass.set_mode(device, scene.render.trees, &scene.render.impostor);
+        pass.set_mode(device, mode, &scene.render.impostor);
         pass
     }
 

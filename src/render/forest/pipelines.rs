@@ -29,7 +29,62 @@ pub(crate) fn wanted_mid(mode: TreeMode, impostor: &ImpostorParams) -> bool {
     wanted_far(mode, impostor.far_mode) && impostor.mid_below_px > 0.0 && impostor.mid_mode != mode && impostor.mid_mode != TreeMode::Geometry
 }
 
+/// The forest's colour pipelines, by (mode, role), and the shadow casters' mode that drawing
+/// trees in `mode` with `impostor` needs; `geometry_too` where some species has no light field
+/// (it is drawn as geometry whatever the mode).
+fn wanted(mode: TreeMode, impostor: &ImpostorParams, geometry_too: bool) -> (Vec<(TreeMode, Role)>, TreeMode) {
+    let mut keys = vec![(mode, Role::All)];
+    if wanted_far(mode, impostor.far_mode) {
+        keys.extend([(mode, Role::Near), (impostor.far_mode, Role::Far)]);
+    }
+    if wanted_mid(mode, impostor) {
+        keys.push((impostor.mid_mode, Role::Mid));
+    }
+    if mode == TreeMode::Geometry || geometry_too {
+        keys.push((TreeMode::Geometry, Role::All));
+    }
+    keys.dedup();
+    (keys, caster_mode(mode))
+}
+
+/// The pipelines' names, as `budget.json` and `sylva plan` list them, sorted: `forest MODE
+/// ROLE`, `forest MODE ROLE coverage` for a card's coverage pass, `forest MODE shadow`.
+fn names(keys: &[(TreeMode, Role)], casters: &[TreeMode]) -> Vec<String> {
+    let role = |r: Role| match r {
+        Role::All => "all",
+        Role::Near => "near",
+        Role::Far => "far",
+        Role::Mid => "mid",
+    };
+    let mut out: Vec<String> = keys.iter().map(|&(m, r)| format!("forest {} {}", m.name(), role(r))).collect();
+    out.extend(keys.iter().filter(|&&(m, r)| card_proxy(m, r, false)).map(|&(m, r)| format!("forest {} {} coverage", m.name(), role(r))));
+    out.extend(casters.iter().map(|m| format!("forest {} shadow", m.name())));
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// The forest pipelines a renderer compiles for trees drawn in `mode` with `impostor` (see
+/// [`ForestPass::set_mode`]), without a device: what `sylva plan` prints.
+pub(crate) fn planned_names(mode: TreeMode, impostor: &ImpostorParams, geometry_too: bool) -> Vec<String> {
+    let (keys, caster) = wanted(mode, impostor, geometry_too);
+    names(&keys, &[caster])
+}
+
 impl ForestPass {
+    /// The names of the pipelines compiled so far (see [`planned_names`]).
+    pub fn pipeline_names(&self) -> Vec<String> {
+        let keys: Vec<(TreeMode, Role)> = self.pipelines.keys().copied().collect();
+        let casters: Vec<TreeMode> = self.shadow_pipelines.keys().copied().collect();
+        names(&keys, &casters)
+    }
+
+    /// Whether every pipeline in use has drawn once (llvmpipe compiles a pipeline's shaders at
+    /// its first draw, so the first frame warms them up).
+    pub fn is_warm(&self) -> bool {
+        !self.unwarmed
+    }
+
     /// Builds every pipeline in use anew from `shaders`; returns the old ones, which
     /// [`ForestPass::restore_pipelines`] puts back (the host checks for errors around this).
     pub fn rebuild_pipelines(&mut self, device: &wgpu::Device, shaders: Arc<ShaderSet>) -> ForestPipelines {
@@ -58,16 +113,7 @@ impl ForestPass {
     pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode, impostor: &ImpostorParams) {
         self.mode = mode;
         self.impostor = *impostor;
-        let mut wanted = vec![(mode, Role::All)];
-        if wanted_far(mode, impostor.far_mode) {
-            wanted.extend([(mode, Role::Near), (impostor.far_mode, Role::Far)]);
-        }
-        if wanted_mid(mode, impostor) {
-            wanted.push((impostor.mid_mode, Role::Mid));
-        }
-        if mode == TreeMode::Geometry || self.species.iter().any(|s| s.lightfield.is_none()) {
-            wanted.push((TreeMode::Geometry, Role::All));
-        }
+        let (wanted, caster) = wanted(mode, impostor, self.species.iter().any(|s| s.lightfield.is_none()));
         for key in wanted {
             self.unwarmed |= !self.pipelines.contains_key(&key) || (card_proxy(key.0, key.1, false) && !self.depth_pipelines.contains_key(&key));
             if !self.pipelines.contains_key(&key) {
@@ -79,7 +125,6 @@ impl ForestPass {
                 self.depth_pipelines.insert(key, pipeline);
             }
         }
-        let caster = caster_mode(mode);
         if !self.shadow_pipelines.contains_key(&caster) {
             let pipeline = self.pipeline(device, caster, Role::All, Variant::Shadow);
             self.shadow_pipelines.insert(caster, pipeline);
