@@ -42,22 +42,21 @@ pub fn frame_ranges(scene: &Scene, size: (u32, u32)) -> Vec<FrameRange> {
 /// The plan of `scene` (loaded with `estimate`) flown at `size` with trees drawn as `mode`,
 /// light fields looked up in `cache`: the text `sylva plan` prints.
 pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u32, u32), cache: Option<&Path>) -> String {
-    let mut scene = scene.clone();
-    scene.render.trees = mode;
+    let render = crate::scenario::RenderDesc { trees: mode, ..scene.render.clone() };
     let species = if scene.draws_trees() { scene.species.len() } else { 0 };
-    let plan = RenderPlan::for_scene(&scene, species);
+    let plan = RenderPlan::for_scene(scene, &render, species);
     let mut out = format!("plan of {}: {} frames at {}×{}, trees as {}\n", scene.name, scene.frame_count, size.0, size.1, mode.name());
     let _ = writeln!(out, "  passes       {}", plan.passes.join(" → "));
     for o in &plan.omitted {
         let _ = writeln!(out, "               {o}");
     }
-    let pipelines = pipelines_for(&scene, mode);
+    let pipelines = pipelines_for(scene, mode);
     let _ = writeln!(out, "  pipelines    {}: {}", pipelines.len(), pipelines.join(", "));
-    let _ = writeln!(out, "  light fields {}", light_fields(&scene, cache));
+    let _ = writeln!(out, "  light fields {}", light_fields(scene, mode, cache));
     let _ = writeln!(out, "  terrain      {}", plan.terrain);
     let _ = writeln!(out, "  textures and GPU memory (estimated)\n{}", estimate.describe().lines().filter(|l| l.contains("GPU memory")).collect::<Vec<_>>().join("\n"));
     let _ = writeln!(out, "  frames");
-    for r in frame_ranges(&scene, size) {
+    for r in frame_ranges(scene, size) {
         let mut skipped = Vec::new();
         if !r.shadows {
             skipped.push(if scene.draws_trees() { "shadow passes (the sun is below the horizon)" } else { "shadow passes (no trees cast shadows)" });
@@ -72,7 +71,7 @@ pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u
 }
 
 /// Each species' light field: loaded from the cache, or baked into it.
-fn light_fields(scene: &Scene, cache: Option<&Path>) -> String {
+fn light_fields(scene: &Scene, mode: TreeMode, cache: Option<&Path>) -> String {
     if !scene.draws_trees() {
         return "none: the scenario draws no trees".into();
     }
@@ -90,6 +89,6 @@ fn light_fields(scene: &Scene, cache: Option<&Path>) -> String {
             }
         })
         .collect();
-    let why = if scene.render.trees == TreeMode::Geometry { "; the meshes read them for the sun's path through the crowns" } else { "" };
+    let why = if mode == TreeMode::Geometry { "; the meshes read them for the sun's path through the crowns" } else { "" };
     format!("{}: {}{why}", each.len(), each.join("; "))
 }

@@ -224,7 +224,8 @@ impl Renderer {
         let canopy_map = CoverageMap::for_scene(scene);
         let canopy = canopy_layer(device, queue, &canopy_map, forest.as_ref());
         let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders, canopy);
-        let plan = RenderPlan::for_scene(scene, lightfields.len());
+        let settings = RenderDesc { trees: mode, ..scene.render.clone() };
+        let plan = RenderPlan::for_scene(scene, &settings, lightfields.len());
         tracing::info!("{plan}");
         Renderer {
             device: device.clone(),
@@ -241,7 +242,7 @@ impl Renderer {
             canopy_map,
             forest,
             tiles: Default::default(),
-            settings: RenderDesc { trees: mode, ..scene.render.clone() },
+            settings,
             plan,
             frame_layout,
             color_format,

@@ -69,8 +69,9 @@ pub fn pipelines_for(scene: &Scene, mode: crate::scenario::TreeMode) -> Vec<Stri
 }
 
 impl RenderPlan {
-    /// The plan for `scene` with `lightfields` light fields.
-    pub fn for_scene(scene: &Scene, lightfields: usize) -> RenderPlan {
+    /// The plan for `scene` drawn with `render`'s settings (the scenario's, or a host's
+    /// override of its tree mode) and `lightfields` light fields.
+    pub fn for_scene(scene: &Scene, render: &crate::scenario::RenderDesc, lightfields: usize) -> RenderPlan {
         let hm = &scene.terrain.heightmap;
         let chunks = &scene.terrain.chunks;
         // The terrain's depth, then its light where that depth holds ground.
@@ -91,10 +92,10 @@ impl RenderPlan {
                 "forest: {} placed trees and {} scattered layers within {} m, {} species as {}{}, {lightfields} light fields",
                 scene.trees.len(),
                 if streams { scene.forest.len() } else { 0 },
-                scene.render.forest_distance_m,
+                render.forest_distance_m,
                 scene.species.len(),
-                scene.render.trees.name(),
-                lod_tiers(&scene.render)
+                render.trees.name(),
+                lod_tiers(render)
             ));
         }
         // The sky last, where nothing nearer was drawn: the depth test skips the rest.

@@ -40,7 +40,7 @@ impl Renderer {
             self.rebuild_terrain(device, queue, scene);
         }
         self.set_settings(device, scene.render.clone());
-        self.plan = RenderPlan::for_scene(scene, lightfields.len());
+        self.plan = RenderPlan::for_scene(scene, &scene.render, lightfields.len());
     }
 
     /// Builds every pipeline anew from `shaders`. If the shaders fail validation (WGSL
