@@ -33,7 +33,7 @@ fn main() -> anyhow::Result<()> {
         stand.render.impostor.far_mode = stand.render.trees;
     }
     let cache = sylva::app::bake::default_cache_dir();
-    let lightfields: Vec<LightFieldBake> = sylva::app::bake::cook_scene(&ctx, &stand, Some(&cache))?.into_iter().map(|c| c.bake).collect();
+    let lightfields: Vec<Option<LightFieldBake>> = sylva::app::bake::cook_scene(&ctx, &stand, Some(&cache))?.into_iter().map(|c| c.map(|c| c.bake)).collect();
     println!("{density_per_ha} trees/ha, impostors to R = {reach_m:.0} m (the band from {:.0} m), the sun {elevation_deg}° high, {}x{}", 0.8 * reach_m, size.0, size.1);
     for (name, azimuth_deg) in [("front-lit (sun behind)", 180.0), ("back-lit (sun ahead)", 0.0)] {
         let rings = handover::measure(&ctx, &stand, &lightfields, SunPosition { azimuth_deg, elevation_deg }, size, 100.0, 3.0 * reach_m);

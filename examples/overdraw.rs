@@ -29,8 +29,8 @@ use sylva::{Renderer, Scene};
 
 /// Frame `k` of `scene` rendered alone, its forest streamed in first: its depth and the
 /// fragment-shader invocations of the forest pass and of the billboards' light.
-fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], k: u64, size: (u32, u32)) -> anyhow::Result<(Vec<f32>, [u64; 2])> {
-    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, lightfields, COLOR_FORMAT);
+fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[Option<LightFieldBake>], k: u64, size: (u32, u32)) -> anyhow::Result<(Vec<f32>, [u64; 2])> {
+    let mut renderer = Renderer::with_tree_mode(&ctx.device, &ctx.queue, scene, lightfields, COLOR_FORMAT, scene.render.trees);
     let target = HeadlessTarget::new(&ctx.device, size);
     let input = scene.frame_input(k);
     renderer.stream_forest_now(scene, &input);
@@ -80,7 +80,7 @@ fn main() -> anyhow::Result<()> {
     let scenario = sylva::scenario::load_file(Path::new(path))?;
     let scene = Scene::build(&scenario)?;
     let cache = sylva::app::bake::default_cache_dir();
-    let lightfields: Vec<LightFieldBake> = sylva::app::bake::cook_scene(&ctx, &scene, Some(&cache))?.into_iter().map(|c| c.bake).collect();
+    let lightfields: Vec<Option<LightFieldBake>> = sylva::app::bake::cook_scene(&ctx, &scene, Some(&cache))?.into_iter().map(|c| c.map(|c| c.bake)).collect();
     let mut bare = Scene::build(&scenario)?;
     bare.trees.clear();
     bare.forest.clear();

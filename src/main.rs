@@ -30,7 +30,7 @@ fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
 /// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
 /// need, through the cache: what every flythrough host starts with. `out_dir_for` checks the
 /// run's flags against the scene and names its output folder, before the GPU starts.
-type Flight = (Scene, gpu::GpuContext, Vec<sylva::lightfield::LightFieldBake>, PathBuf, Vec<sylva::budget::LightFieldUse>);
+type Flight = (Scene, gpu::GpuContext, Vec<Option<sylva::lightfield::LightFieldBake>>, PathBuf, Vec<sylva::budget::LightFieldUse>);
 
 fn open_flight(
     scenario: &Path,
@@ -49,8 +49,8 @@ fn open_flight(
     } else {
         cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))?
     };
-    let uses = cooked.iter().map(|c| sylva::budget::LightFieldUse { species: c.species.clone(), from_cache: c.report.from_cache }).collect();
-    let lightfields = cooked.into_iter().map(|c| c.bake).collect();
+    let uses = cooked.iter().flatten().map(|c| sylva::budget::LightFieldUse { species: c.species.clone(), from_cache: c.report.from_cache }).collect();
+    let lightfields = cooked.into_iter().map(|c| c.map(|c| c.bake)).collect();
     Ok((scene, ctx, lightfields, out_dir, uses))
 }
 
@@ -124,8 +124,11 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             let ctx = gpu::create_headless(adapter.as_deref())?;
             println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
             let dir = cache.unwrap_or_else(default_cache_dir);
-            for c in cook_scene(&ctx, &scene, Some(&dir))? {
-                println!("{}", c.describe());
+            for (s, c) in scene.species.iter().zip(cook_scene(&ctx, &scene, Some(&dir))?) {
+                match c {
+                    Some(c) => println!("{}", c.describe()),
+                    None => println!("{}: no tree uses it, not baked", s.name),
+                }
             }
             println!("cache: {}", dir.display());
         }

@@ -175,6 +175,11 @@ impl Scene {
         placed.chain(scattered).fold(0.0, f64::max)
     }
 
+    /// Per species, whether a placed tree or a forest layer uses it.
+    pub fn species_in_use(&self) -> Vec<bool> {
+        (0..self.species.len()).map(|k| self.trees.iter().any(|t| t.species == k) || self.forest.iter().any(|l| l.species == k)).collect()
+    }
+
     /// Whether the scattered forest is drawn (it has layers and a positive distance).
     pub fn streams_forest(&self) -> bool {
         !self.forest.is_empty() && self.render.forest_distance_m > 0.0

@@ -68,6 +68,23 @@ fn the_grove_builds_what_its_plan_lists() {
 }
 
 #[test]
+fn a_species_no_tree_uses_gets_no_light_field() {
+    let scenario = grove("unused", &[("    trees: [", "    trees: [\n        // birch: declared, never planted.")]);
+    let text = std::fs::read_to_string(&scenario).unwrap().replace(
+        "    species: [\n",
+        "    species: [\n        (name: \"birch\", height_m: 12.0, model: Procedural((crown: Broadleaf, seed: 5))),\n",
+    );
+    std::fs::write(&scenario, text).unwrap();
+    let (plan, budget) = plan_and_fly(&scenario, 1, &[]);
+    std::fs::remove_file(&scenario).ok();
+    assert!(plan.contains("light fields 3: birch none, no tree uses it; spruce"), "{plan}");
+    let species: Vec<&str> = budget["resources"]["light_fields"].as_array().unwrap().iter().map(|l| l["species"].as_str().unwrap()).collect();
+    assert_eq!(species, ["spruce", "oak", "bunny"]);
+    // No geometry pipeline for the species without a light field: it has no tree to draw.
+    assert_eq!(planned_pipelines(&plan), built_pipelines(&budget), "{plan}");
+}
+
+#[test]
 fn with_the_sun_down_no_shadow_pass_runs() {
     let scenario = grove("sun-down", &[("elevation_deg: 40.0", "elevation_deg: -8.0")]);
     let (plan, budget) = plan_and_fly(&scenario, 3, &[]);

@@ -66,18 +66,24 @@ pub fn check_view_count(ctx: &GpuContext, layout: ViewLayout) -> Result<(), TooM
     Ok(())
 }
 
-/// Cooks every species of `scene` that trees use (in species order; unused species get a
-/// light field too, so indices match).
-pub fn cook_scene(ctx: &GpuContext, scene: &Scene, cache_dir: Option<&Path>) -> Result<Vec<Cooked>, TooManyViews> {
+/// Cooks every species of `scene` that a placed tree or a forest layer uses, in species
+/// order; a species that none uses gets none (`None` at its index).
+pub fn cook_scene(ctx: &GpuContext, scene: &Scene, cache_dir: Option<&Path>) -> Result<Vec<Option<Cooked>>, TooManyViews> {
     check_views(ctx, scene)?;
+    let in_use = scene.species_in_use();
     Ok(scene
         .species
         .iter()
-        .map(|s| {
+        .zip(in_use)
+        .map(|(s, used)| {
+            if !used {
+                tracing::info!("light field {}: no tree uses the species, none baked", s.name);
+                return None;
+            }
             let (bake, report) = cook(&ctx.device, &ctx.queue, &s.name, &s.model, scene.bake, cache_dir);
             let cooked = Cooked { species: s.name.clone(), bake, report };
             tracing::info!("light field {}", cooked.describe());
-            cooked
+            Some(cooked)
         })
         .collect())
 }

@@ -6,7 +6,6 @@ use super::fly::{FlyError, Flight};
 use crate::bench::calibration::{Calibration, REPEATS};
 use crate::bench::{BenchFrame, BenchReport, CalibrationSample, CalibrationSummary, PassCounters, Testbed, FORMAT};
 use crate::gpu::GpuContext;
-use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
 use crate::scene::Scene;
 use std::collections::BTreeMap;
@@ -71,7 +70,7 @@ struct Run {
 
 /// Renders `frames` frames of `scene` from a fresh renderer, the calibration every `every`
 /// frames, and keeps those after the warm-up.
-fn run_once(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &BenchOptions, calibration: &mut Calibration, bar: &indicatif::ProgressBar) -> Run {
+fn run_once(ctx: &GpuContext, scene: &Scene, lightfields: &(impl crate::lightfield::SpeciesLightFields + ?Sized), opts: &BenchOptions, calibration: &mut Calibration, bar: &indicatif::ProgressBar) -> Run {
     let (device, queue) = (&ctx.device, &ctx.queue);
     let size = opts.size.unwrap_or(scene.render.size);
     let frames = opts.frames.min(scene.frame_count);
@@ -143,7 +142,7 @@ fn fastest_per_frame(runs: Vec<Vec<BenchFrame>>) -> (Vec<BenchFrame>, Vec<u64>) 
 }
 
 /// Runs the bench of `scene` and writes `bench.json` into the options' folder.
-pub fn bench(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &BenchOptions) -> Result<BenchReport, BenchError> {
+pub fn bench(ctx: &GpuContext, scene: &Scene, lightfields: &(impl crate::lightfield::SpeciesLightFields + ?Sized), opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     let (device, queue) = (&ctx.device, &ctx.queue);
     let size = opts.size.unwrap_or(scene.render.size);
     let frames = opts.frames.min(scene.frame_count);

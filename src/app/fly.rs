@@ -5,7 +5,7 @@ use super::headless::{HeadlessTarget, COLOR_FORMAT};
 use crate::budget::shard::run_files;
 use crate::budget::{read_frame_log, write_budget_json, BudgetHeader, FrameLog, FrameRecord, FrameSelection, GpuTimer, PipelineCounts, SummaryBuilder};
 use crate::gpu::GpuContext;
-use crate::lightfield::LightFieldBake;
+use crate::lightfield::SpeciesLightFields;
 use crate::scenario::TreeMode;
 use crate::render::{FrameStats, Renderer};
 use crate::scene::Scene;
@@ -189,7 +189,7 @@ impl<'a> Flight<'a> {
     /// A renderer for `scene` at `size`, drawing trees as `trees` (the scenario's when
     /// `None`); with `statistics`, each pass also records pipeline statistics where the
     /// adapter has them.
-    pub fn new(ctx: &'a GpuContext, scene: &'a Scene, lightfields: &[LightFieldBake], size: (u32, u32), trees: Option<TreeMode>, statistics: bool) -> Self {
+    pub fn new(ctx: &'a GpuContext, scene: &'a Scene, lightfields: &(impl SpeciesLightFields + ?Sized), size: (u32, u32), trees: Option<TreeMode>, statistics: bool) -> Self {
         let (device, queue) = (&ctx.device, &ctx.queue);
         let trees_mode = trees.unwrap_or(scene.render.trees);
         let renderer = Renderer::with_tree_mode(device, queue, scene, lightfields, COLOR_FORMAT, trees_mode);
@@ -298,7 +298,7 @@ impl<'a> Flight<'a> {
 /// written), and the frames after them come out byte for byte as an uninterrupted run's. Their
 /// records are the first run's. A range or a shard that starts at frame A is advanced through
 /// frames 0 to A − 1 in the same way.
-pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], opts: &FlyOptions) -> Result<BudgetHeader, FlyError> {
+pub fn fly(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), opts: &FlyOptions) -> Result<BudgetHeader, FlyError> {
     std::fs::create_dir_all(&opts.out_dir).map_err(write_err(&opts.out_dir))?;
     let size = opts.size.unwrap_or(scene.render.size);
     // Frames `start..end` are recorded; those before `start` are rendered for the state they

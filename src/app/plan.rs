@@ -43,7 +43,7 @@ pub fn frame_ranges(scene: &Scene, size: (u32, u32)) -> Vec<FrameRange> {
 /// light fields looked up in `cache`: the text `sylva plan` prints.
 pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u32, u32), cache: Option<&Path>) -> String {
     let render = crate::scenario::RenderDesc { trees: mode, ..scene.render.clone() };
-    let species = if scene.draws_trees() { scene.species.len() } else { 0 };
+    let species = if scene.draws_trees() { scene.species_in_use().iter().filter(|&&u| u).count() } else { 0 };
     let plan = RenderPlan::for_scene(scene, &render, species);
     let mut out = format!("plan of {}: {} frames at {}×{}, trees as {}\n", scene.name, scene.frame_count, size.0, size.1, mode.name());
     let _ = writeln!(out, "  passes       {}", plan.passes.join(" → "));
@@ -70,17 +70,23 @@ pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u
     out
 }
 
-/// Each species' light field: loaded from the cache, or baked into it.
+/// Each species' light field: loaded from the cache, baked into it, or none for a species no
+/// tree uses.
 fn light_fields(scene: &Scene, mode: TreeMode, cache: Option<&Path>) -> String {
     if !scene.draws_trees() {
         return "none: the scenario draws no trees".into();
     }
     let s = scene.bake;
     let views = s.layout.count();
+    let in_use = scene.species_in_use();
     let each: Vec<String> = scene
         .species
         .iter()
-        .map(|sp| {
+        .zip(in_use)
+        .map(|(sp, used)| {
+            if !used {
+                return format!("{} none, no tree uses it", sp.name);
+            }
             let key = crate::lightfield::cache::key(&sp.model, &s);
             match cache.map(|dir| crate::lightfield::cache::path(dir, &sp.name, &key)) {
                 Some(file) if file.is_file() => format!("{} loaded from the cache ({})", sp.name, file.display()),
@@ -90,5 +96,6 @@ fn light_fields(scene: &Scene, mode: TreeMode, cache: Option<&Path>) -> String {
         })
         .collect();
     let why = if mode == TreeMode::Geometry { "; the meshes read them for the sun's path through the crowns" } else { "" };
-    format!("{}: {}{why}", each.len(), each.join("; "))
+    let baked = scene.species_in_use().iter().filter(|&&u| u).count();
+    format!("{baked}: {}{why}", each.join("; "))
 }

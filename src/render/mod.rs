@@ -146,12 +146,13 @@ impl Renderer {
     }
 
     /// [`Renderer::new`], drawing trees as `mode` instead of the scenario's: only `mode`'s
-    /// pipelines are compiled (`fly --trees`).
+    /// pipelines are compiled (`fly --trees`). `lightfields` may leave out the species that
+    /// no tree uses (see [`crate::lightfield::SpeciesLightFields`]).
     pub fn with_tree_mode(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         scene: &Scene,
-        lightfields: &[LightFieldBake],
+        lightfields: &(impl crate::lightfield::SpeciesLightFields + ?Sized),
         color_format: wgpu::TextureFormat,
         mode: crate::scenario::TreeMode,
     ) -> Self {
@@ -225,7 +226,7 @@ impl Renderer {
         let canopy = canopy_layer(device, queue, &canopy_map, forest.as_ref());
         let terrain = terrain::TerrainPass::new(device, queue, &frame_layout, color_format, &scene.terrain, scene.height_range_m, &shaders, canopy);
         let settings = RenderDesc { trees: mode, ..scene.render.clone() };
-        let plan = RenderPlan::for_scene(scene, &settings, lightfields.len());
+        let plan = RenderPlan::for_scene(scene, &settings, lightfields.count());
         tracing::info!("{plan}");
         Renderer {
             device: device.clone(),

@@ -4,7 +4,6 @@
 
 use crate::app::fly::Flight;
 use crate::gpu::GpuContext;
-use crate::lightfield::LightFieldBake;
 use crate::scenario::TreeMode;
 use crate::scene::Scene;
 use serde::Serialize;
@@ -78,7 +77,7 @@ pub fn spread(frame_count: u64, count: u32) -> Vec<u64> {
 pub fn against_geometry(
     ctx: &GpuContext,
     scene: &Scene,
-    lightfields: &[LightFieldBake],
+    lightfields: &(impl crate::lightfield::SpeciesLightFields + ?Sized),
     size: (u32, u32),
     count: u32,
     trees: TreeMode,

@@ -13,7 +13,7 @@
 use crate::app::headless::{HeadlessTarget, COLOR_FORMAT};
 use crate::camera::CameraPose;
 use crate::gpu::GpuContext;
-use crate::lightfield::LightFieldBake;
+use crate::lightfield::SpeciesLightFields;
 use crate::render::FrameInput;
 use crate::scenario::SunKeyframe;
 use crate::sun::{SunPath, SunPosition};
@@ -73,8 +73,8 @@ struct Picture {
     depth: Vec<f32>,
 }
 
-fn render(ctx: &GpuContext, scene: &Scene, lightfields: &[LightFieldBake], input: &FrameInput, size: (u32, u32)) -> Picture {
-    let mut renderer = Renderer::new(&ctx.device, &ctx.queue, scene, lightfields, COLOR_FORMAT);
+fn render(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), input: &FrameInput, size: (u32, u32)) -> Picture {
+    let mut renderer = Renderer::with_tree_mode(&ctx.device, &ctx.queue, scene, lightfields, COLOR_FORMAT, scene.render.trees);
     let target = HeadlessTarget::new(&ctx.device, size);
     renderer.stream_forest_now(scene, input);
     // The shadow maps of a frame out of sequence settle over its first frames.
@@ -113,7 +113,7 @@ fn ground_distance(camera: &CameraPose, size: (u32, u32), x: u32, y: u32) -> Opt
 /// `size`, under `sun` (the camera looks north: an azimuth of 180° lights the stand from
 /// behind it, 0° from ahead). Each of the three pictures builds its own renderer, so that the
 /// canopy-only and bare scenes get the plans and coverage maps they would have alone.
-pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &[LightFieldBake], sun: SunPosition, size: (u32, u32), ring_m: f64, until_m: f64) -> Vec<Ring> {
+pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), sun: SunPosition, size: (u32, u32), ring_m: f64, until_m: f64) -> Vec<Ring> {
     let mut scene = stand.clone();
     scene.sun = SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg: sun.azimuth_deg, elevation_deg: sun.elevation_deg }]);
     let mut canopy_only = scene.clone();

@@ -13,7 +13,7 @@ use instances::{instance_layout, InstanceList};
 use super::shaders::ShaderSet;
 use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
 use crate::lightfield::far_field::FarField;
-use crate::lightfield::{textures, LightFieldBake, LightFieldTextures};
+use crate::lightfield::{textures, LightFieldBake, LightFieldTextures, SpeciesLightFields};
 use crate::scenario::{ImpostorParams, TreeMode};
 use crate::scene::Scene;
 use crate::budget::{PassProbe, PassWork, ProbedPass};
@@ -58,6 +58,9 @@ struct SpeciesGpu {
     /// The light field's far-field statistics: the crowns' silhouette towards the sun, for the
     /// stand's shade beyond the shadow maps.
     far_field: Option<FarField>,
+    /// Whether a placed tree or a forest layer uses the species (one that none uses has no
+    /// light field, and needs no pipeline for drawing it without one).
+    in_use: bool,
     uniforms: wgpu::Buffer,
     uniform_group: wgpu::BindGroup,
     /// All trees, or those before the first switch when the crossfade is on.
@@ -172,7 +175,7 @@ impl ForestPass {
         frame_layout: &wgpu::BindGroupLayout,
         format: wgpu::TextureFormat,
         scene: &Scene,
-        lightfields: &[LightFieldBake],
+        lightfields: &(impl SpeciesLightFields + ?Sized),
         shaders: Arc<ShaderSet>,
         mode: TreeMode,
     ) -> Self {
@@ -210,16 +213,17 @@ impl ForestPass {
             hidden_tree: InstanceList::new(device, 1),
             unwarmed: true,
         };
-        pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.get(k))).collect();
-        for s in scene.species.iter().skip(lightfields.len()) {
-            tracing::warn!("species {} has no light field: its trees are not drawn", s.name);
+        let in_use = scene.species_in_use();
+        pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.of(k), in_use[k])).collect();
+        for (k, s) in scene.species.iter().enumerate().filter(|&(k, _)| in_use[k] && lightfields.of(k).is_none()) {
+            tracing::warn!("species {k} ({}) has no light field: its trees are drawn as geometry", s.name);
         }
         pass.set_mode(device, mode, &scene.render.impostor);
         pass
     }
 
     /// Uploads species `k` of `scene` with its light field (none: its trees are not drawn).
-    fn upload_species(&self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: Option<&LightFieldBake>) -> SpeciesGpu {
+    fn upload_species(&self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: Option<&LightFieldBake>, in_use: bool) -> SpeciesGpu {
         let s = &scene.species[k];
         let count = scene.trees.iter().filter(|t| t.species == k).count().max(1);
         let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
@@ -238,6 +242,7 @@ impl ForestPass {
             bounds: s.model.bounds(),
             lightfield: lightfield.map(|b| (LightFieldTextures::new(device, queue, &self.lightfield_layout, b), b.clone())),
             far_field: lightfield.map(FarField::from_bake),
+            in_use,
             uniforms,
             uniform_group,
             near: InstanceList::new(device, count),
@@ -264,7 +269,8 @@ impl ForestPass {
     /// Replaces species `k`'s mesh and light field after its model changed; the other
     /// species and the pipelines stay.
     pub fn replace_species(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: &LightFieldBake) {
-        self.species[k] = self.upload_species(device, queue, scene, k, Some(lightfield));
+        let in_use = scene.species_in_use()[k];
+        self.species[k] = self.upload_species(device, queue, scene, k, Some(lightfield), in_use);
     }
 
     /// Records the forest's two passes over the terrain's colour and depth: the trees, with

@@ -113,7 +113,7 @@ impl ForestPass {
     pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode, impostor: &ImpostorParams) {
         self.mode = mode;
         self.impostor = *impostor;
-        let (wanted, caster) = wanted(mode, impostor, self.species.iter().any(|s| s.lightfield.is_none()));
+        let (wanted, caster) = wanted(mode, impostor, self.species.iter().any(|s| s.in_use && s.lightfield.is_none()));
         for key in wanted {
             self.unwarmed |= !self.pipelines.contains_key(&key) || (card_proxy(key.0, key.1, false) && !self.depth_pipelines.contains_key(&key));
             if !self.pipelines.contains_key(&key) {
