@@ -286,7 +286,7 @@ impl<'a> Flight<'a> {
 
 /// Renders `scene`'s flythrough, logs each frame's record to `frames.jsonl` as it is made, and
 /// writes `budget.json` from that log at the end; returns the report's header and summary.
-/// `lightfields` holds one light field per species (empty when trees are drawn as geometry).
+/// `lightfields` holds each species' light field by its index (none for a species no tree uses).
 /// The records are not kept in memory, so a recording of any length holds the memory of its
 /// renderer and 8 bytes a frame for the summary's percentiles.
 ///

@@ -216,7 +216,7 @@ impl ForestPass {
         let in_use = scene.species_in_use();
         pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.of(k), in_use[k])).collect();
         for (k, s) in scene.species.iter().enumerate().filter(|&(k, _)| in_use[k] && lightfields.of(k).is_none()) {
-            tracing::warn!("species {k} ({}) has no light field: its trees are drawn as geometry", s.name);
+            tracing::warn!("species {k} ({}) has no light field: its trees are not drawn", s.name);
         }
         pass.set_mode(device, mode, &scene.render.impostor);
         pass
