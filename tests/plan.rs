@@ -25,8 +25,9 @@ fn grove(name: &str, edits: &[(&str, &str)]) -> PathBuf {
     path
 }
 
-/// `sylva plan`'s text, then `sylva fly`'s budget.json, for `frames` frames at 128×72.
-fn plan_and_fly(scenario: &Path, frames: u32, extra: &[&str]) -> (String, serde_json::Value) {
+/// `sylva plan`'s text, then `sylva fly`'s budget.json, for `frames` frames at 128×72, in an
+/// output folder named after `case` (tests run at once: each needs its own).
+fn plan_and_fly(case: &str, scenario: &Path, frames: u32, extra: &[&str]) -> (String, serde_json::Value) {
     let run = |args: &[&str]| {
         let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(args).args(extra).arg("--cache").arg(cache()).current_dir(root()).output().unwrap();
         assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
@@ -34,7 +35,7 @@ fn plan_and_fly(scenario: &Path, frames: u32, extra: &[&str]) -> (String, serde_
     };
     let s = scenario.to_str().unwrap();
     let plan = run(&["plan", s, "--size", "128x72"]);
-    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("plan-{}", scenario.file_stem().unwrap().to_string_lossy()));
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("plan-{case}"));
     let _ = std::fs::remove_dir_all(&out);
     run(&["fly", s, "--frames", &frames.to_string(), "--size", "128x72", "--no-png", "--out", out.to_str().unwrap()]);
     let budget = serde_json::from_str(&std::fs::read_to_string(out.join("budget.json")).unwrap()).unwrap();
@@ -58,7 +59,7 @@ fn frames_running(budget: &serde_json::Value, pass: &str) -> Vec<u64> {
 
 #[test]
 fn the_grove_builds_what_its_plan_lists() {
-    let (plan, budget) = plan_and_fly(&root().join("scenarios/grove.ron"), 2, &[]);
+    let (plan, budget) = plan_and_fly("grove", &root().join("scenarios/grove.ron"), 2, &[]);
     assert!(plan.contains("passes       shadow → shadow_far → terrain → terrain_shade → forest → forest_light → sky"), "{plan}");
     assert_eq!(planned_pipelines(&plan), built_pipelines(&budget), "{plan}");
     let species: Vec<&str> = budget["resources"]["light_fields"].as_array().unwrap().iter().map(|l| l["species"].as_str().unwrap()).collect();
@@ -75,7 +76,7 @@ fn a_species_no_tree_uses_gets_no_light_field() {
         "    species: [\n        (name: \"birch\", height_m: 12.0, model: Procedural((crown: Broadleaf, seed: 5))),\n",
     );
     std::fs::write(&scenario, text).unwrap();
-    let (plan, budget) = plan_and_fly(&scenario, 1, &[]);
+    let (plan, budget) = plan_and_fly("unused", &scenario, 1, &[]);
     std::fs::remove_file(&scenario).ok();
     assert!(plan.contains("light fields 3: birch none, no tree uses it; spruce"), "{plan}");
     let species: Vec<&str> = budget["resources"]["light_fields"].as_array().unwrap().iter().map(|l| l["species"].as_str().unwrap()).collect();
@@ -87,7 +88,7 @@ fn a_species_no_tree_uses_gets_no_light_field() {
 #[test]
 fn with_the_sun_down_no_shadow_pass_runs() {
     let scenario = grove("sun-down", &[("elevation_deg: 40.0", "elevation_deg: -8.0")]);
-    let (plan, budget) = plan_and_fly(&scenario, 3, &[]);
+    let (plan, budget) = plan_and_fly("sun-down", &scenario, 3, &[]);
     std::fs::remove_file(&scenario).ok();
     assert!(plan.contains("0..241     skipped: shadow passes (the sun is below the horizon)"), "{plan}");
     assert!(frames_running(&budget, "shadow").is_empty() && frames_running(&budget, "shadow_far").is_empty());
@@ -96,7 +97,7 @@ fn with_the_sun_down_no_shadow_pass_runs() {
 
 #[test]
 fn billboards_alone_compile_no_reconstruction_pipeline() {
-    let (plan, budget) = plan_and_fly(&root().join("scenarios/grove.ron"), 1, &["--trees", "billboard"]);
+    let (plan, budget) = plan_and_fly("billboard", &root().join("scenarios/grove.ron"), 1, &["--trees", "billboard"]);
     let planned = planned_pipelines(&plan);
     assert_eq!(planned, built_pipelines(&budget), "{plan}");
     for costly in ["raycast", "hybrid", "iterative", "geometry"] {
@@ -112,7 +113,7 @@ fn without_trees_there_is_no_forest_pass_no_bake_and_no_forest_pipeline() {
     let text = std::fs::read_to_string(&scenario).unwrap();
     let (head, tail) = text.split_once("    trees: [").unwrap();
     std::fs::write(&scenario, format!("{head}    lightfield:{}", tail.split_once("    lightfield:").unwrap().1)).unwrap();
-    let (plan, budget) = plan_and_fly(&scenario, 2, &[]);
+    let (plan, budget) = plan_and_fly("bare", &scenario, 2, &[]);
     std::fs::remove_file(&scenario).ok();
     assert!(plan.contains("passes       terrain → terrain_shade → sky") && plan.contains("light fields none"), "{plan}");
     let built = built_pipelines(&budget);
@@ -133,7 +134,7 @@ fn a_frame_with_no_tree_in_view_skips_the_forest_pass() {
             ("(t: 4.0, position: (1045.0, 950.0, 112.0), look: At((1000.0, 1000.0, 108.0)))", "(t: 4.0, position: (1045.0, 950.0, 112.0), look: Angles(heading_deg: 180.0, pitch_deg: 60.0))"),
         ],
     );
-    let (plan, budget) = plan_and_fly(&scenario, 4, &[]);
+    let (plan, budget) = plan_and_fly("sky", &scenario, 4, &[]);
     std::fs::remove_file(&scenario).ok();
     assert!(plan.contains("0..1       every pass") && plan.contains("1..241     skipped: forest passes (no tree in view)"), "{plan}");
     assert_eq!(frames_running(&budget, "forest"), [0]);
