@@ -4,7 +4,7 @@
 //! times): the curve passes through every keyframe and its velocity is continuous. Positions
 //! stay f64 so that a flight far from the origin is as smooth as one near it.
 
-use crate::scenario::{CameraKeyframe, FlythroughDesc, Look};
+use crate::scenario::{heading_pitch_deg, CameraKeyframe, FlythroughDesc, Look};
 use glam::{DMat4, DVec3};
 
 /// Where the camera is and where it looks.
@@ -23,7 +23,7 @@ pub struct CameraPose {
 impl CameraPose {
     /// A pose at `position` looking at `target` (which must differ from it), roll 0.
     pub fn looking_at(position: DVec3, target: DVec3) -> Self {
-        let (heading_deg, pitch_deg) = angles_towards(target - position);
+        let (heading_deg, pitch_deg) = heading_pitch_deg(target - position);
         CameraPose { position, heading_deg, pitch_deg, roll_deg: 0.0 }
     }
 
@@ -51,12 +51,6 @@ impl CameraPose {
     }
 }
 
-/// Heading and pitch in degrees of a direction (which must not be zero).
-fn angles_towards(d: DVec3) -> (f64, f64) {
-    let heading = d.x.atan2(d.y).to_degrees().rem_euclid(360.0);
-    let pitch = d.z.atan2(d.x.hypot(d.y)).to_degrees();
-    (heading, pitch)
-}
 
 /// A flythrough: keyframe times and, per keyframe, position and unwrapped angles.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,14 +71,7 @@ impl CameraPath {
     pub fn from_keyframes(keys: &[CameraKeyframe]) -> Self {
         let mut angles: Vec<DVec3> = Vec::with_capacity(keys.len());
         for k in keys {
-            let position = DVec3::from(k.position);
-            let (h, p, r) = match k.look {
-                Look::Angles { heading_deg, pitch_deg, roll_deg } => (heading_deg, pitch_deg, roll_deg),
-                Look::At(target) => {
-                    let (h, p) = angles_towards(DVec3::from(target) - position);
-                    (h, p, 0.0)
-                }
-            };
+            let (h, p, r) = k.look.angles_from(k.position);
             let h = match angles.last() {
                 Some(prev) => prev.x + ((h - prev.x + 180.0).rem_euclid(360.0) - 180.0),
                 None => h,
@@ -110,9 +97,7 @@ impl CameraPath {
             roll_deg: a.z,
         }
     }
-}
 
-impl CameraPath {
     /// The pose at `t` as a keyframe with its angles, as a flight track records it.
     pub fn keyframe_at(&self, t: f64) -> CameraKeyframe {
         let p = self.at(t);

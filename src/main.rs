@@ -23,15 +23,22 @@ const MAX_EXPORT_TREES: f64 = 50_000_000.0;
 /// Loads a scenario and builds its scene: every input error surfaces here.
 fn load_scene(path: &Path) -> anyhow::Result<(scenario::Scenario, Scene)> {
     let scenario = scenario::load_file(path)?;
-    let scene = Scene::build(&scenario).map_err(|e| anyhow::Error::new(e).context(path.display().to_string()))?;
+    let scene = build_scene(path, &scenario)?;
     Ok((scenario, scene))
 }
 
-/// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
-/// need, through the cache: what every flythrough host starts with. `out_dir_for` checks the
-/// run's flags against the scene and names its output folder, before the GPU starts.
+/// Builds the scene of `scenario`, loaded from `path` (named in its errors).
+fn build_scene(path: &Path, scenario: &scenario::Scenario) -> anyhow::Result<Scene> {
+    Scene::build(scenario).map_err(|e| anyhow::Error::new(e).context(path.display().to_string()))
+}
+
+/// What a flythrough host starts with: the scene, the GPU, each species' light field (none for
+/// a species no tree uses), the output folder, and where each light field came from.
 type Flight = (Scene, gpu::GpuContext, Vec<Option<sylva::lightfield::LightFieldBake>>, PathBuf, Vec<sylva::budget::LightFieldUse>);
 
+/// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
+/// need, through the cache. `out_dir_for` checks the run's flags against the scene and names
+/// its output folder, before the GPU starts.
 fn open_flight(
     scenario: &Path,
     adapter: Option<&str>,
@@ -191,8 +198,8 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             println!("wrote {} trees in [{:.0}, {:.0}]..[{:.0}, {:.0}] to {}", trees.len(), lo.x, lo.y, hi.x, hi.y, csv.display());
         }
         Command::Plan { scenario, size, trees, cache } => {
-            let (_, estimate) = scenario::load_estimated(&scenario)?;
-            let (_, scene) = load_scene(&scenario)?;
+            let (loaded, estimate) = scenario::load_estimated(&scenario)?;
+            let scene = build_scene(&scenario, &loaded)?;
             let size = size.unwrap_or(scene.render.size);
             let mode = trees.unwrap_or(scene.render.trees);
             print!("{}", sylva::app::plan::describe(&scene, &estimate, mode, size, Some(&cache.unwrap_or_else(default_cache_dir))));

@@ -43,7 +43,8 @@ pub fn frame_ranges(scene: &Scene, size: (u32, u32)) -> Vec<FrameRange> {
 /// light fields looked up in `cache`: the text `sylva plan` prints.
 pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u32, u32), cache: Option<&Path>) -> String {
     let render = crate::scenario::RenderDesc { trees: mode, ..scene.render.clone() };
-    let species = if scene.draws_trees() { scene.species_in_use().iter().filter(|&&u| u).count() } else { 0 };
+    let in_use = scene.species_in_use();
+    let species = if scene.draws_trees() { in_use.iter().filter(|&&u| u).count() } else { 0 };
     let plan = RenderPlan::for_scene(scene, &render, species);
     let mut out = format!("plan of {}: {} frames at {}×{}, trees as {}\n", scene.name, scene.frame_count, size.0, size.1, mode.name());
     let _ = writeln!(out, "  passes       {}", plan.passes.join(" → "));
@@ -52,7 +53,7 @@ pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u
     }
     let pipelines = pipelines_for(scene, mode);
     let _ = writeln!(out, "  pipelines    {}: {}", pipelines.len(), pipelines.join(", "));
-    let _ = writeln!(out, "  light fields {}", light_fields(scene, mode, cache));
+    let _ = writeln!(out, "  light fields {}", light_fields(scene, &in_use, mode, cache));
     let _ = writeln!(out, "  terrain      {}", plan.terrain);
     let _ = writeln!(out, "  textures and GPU memory (estimated)\n{}", estimate.describe().lines().filter(|l| l.contains("GPU memory")).collect::<Vec<_>>().join("\n"));
     let _ = writeln!(out, "  frames");
@@ -72,18 +73,17 @@ pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u
 
 /// Each species' light field: loaded from the cache, baked into it, or none for a species no
 /// tree uses.
-fn light_fields(scene: &Scene, mode: TreeMode, cache: Option<&Path>) -> String {
+fn light_fields(scene: &Scene, in_use: &[bool], mode: TreeMode, cache: Option<&Path>) -> String {
     if !scene.draws_trees() {
         return "none: the scenario draws no trees".into();
     }
     let s = scene.bake;
     let views = s.layout.count();
-    let in_use = scene.species_in_use();
     let each: Vec<String> = scene
         .species
         .iter()
         .zip(in_use)
-        .map(|(sp, used)| {
+        .map(|(sp, &used)| {
             if !used {
                 return format!("{} none, no tree uses it", sp.name);
             }
@@ -96,6 +96,6 @@ fn light_fields(scene: &Scene, mode: TreeMode, cache: Option<&Path>) -> String {
         })
         .collect();
     let why = if mode == TreeMode::Geometry { "; the meshes read them for the sun's path through the crowns" } else { "" };
-    let baked = scene.species_in_use().iter().filter(|&&u| u).count();
+    let baked = in_use.iter().filter(|&&u| u).count();
     format!("{baked}: {}{why}", each.join("; "))
 }

@@ -30,15 +30,19 @@ impl Tile {
 }
 
 /// Packs `textures` in rows (tallest first) into one texture; returns it and each texture's
-/// tile, in the order given. With no textures, a 1×1 white texture and no tiles.
-pub fn pack(textures: &[RgbaImage]) -> (RgbaImage, Vec<Tile>) {
+/// tile, in the order given. With no textures, a 1×1 white texture and no tiles. None when so
+/// many textures do not fit even at one texel each (more than 1.8 million).
+pub fn pack(textures: &[RgbaImage]) -> Option<(RgbaImage, Vec<Tile>)> {
     if textures.is_empty() {
-        return (RgbaImage::from_pixel(1, 1, image::Rgba([255; 4])), Vec::new());
+        return Some((RgbaImage::from_pixel(1, 1, image::Rgba([255; 4])), Vec::new()));
     }
     let mut scaled: Vec<RgbaImage> = textures.to_vec();
     loop {
         if let Some(packed) = try_pack(&scaled) {
-            return packed;
+            return Some(packed);
+        }
+        if scaled.iter().all(|t| t.dimensions() == (1, 1)) {
+            return None;
         }
         // Too large: halve every texture and pack again (each side stays at least 1).
         scaled = scaled.iter().map(|t| image::imageops::resize(t, (t.width() / 2).max(1), (t.height() / 2).max(1), image::imageops::FilterType::Triangle)).collect();
@@ -112,7 +116,7 @@ mod tests {
         let bark = solid(8, 32, [120, 80, 40, 255]);
         let mut leaves = solid(16, 16, [30, 140, 20, 255]);
         leaves.put_pixel(0, 0, image::Rgba([30, 140, 20, 0]));
-        let (atlas, tiles) = pack(&[bark.clone(), leaves.clone()]);
+        let (atlas, tiles) = pack(&[bark.clone(), leaves.clone()]).unwrap();
         assert_eq!(tiles.len(), 2);
         for (t, img) in tiles.iter().zip([&bark, &leaves]) {
             for (u, v) in [(0.5, 0.5), (0.99, 0.01), (0.01, 0.99)] {
@@ -130,10 +134,10 @@ mod tests {
     #[test]
     fn textures_too_large_together_are_halved_until_they_fit() {
         let big = vec![solid(4096, 4096, [1, 2, 3, 255]), solid(4096, 64, [9, 9, 9, 255])];
-        let (atlas, tiles) = pack(&big);
+        let (atlas, tiles) = pack(&big).unwrap();
         assert!(atlas.width() <= MAX_ATLAS_SIDE && atlas.height() <= MAX_ATLAS_SIDE, "{}×{}", atlas.width(), atlas.height());
         assert_eq!(at(&atlas, tiles[0].map([0.5, 0.5])), [1, 2, 3, 255]);
         assert_eq!(at(&atlas, tiles[1].map([0.5, 0.5])), [9, 9, 9, 255]);
-        assert_eq!(pack(&[]).0.dimensions(), (1, 1));
+        assert_eq!(pack(&[]).unwrap().0.dimensions(), (1, 1));
     }
 }

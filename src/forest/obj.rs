@@ -72,7 +72,9 @@ pub fn load_obj(path: &Path, up: UpAxis, color: Vec3) -> Result<TreeModel, Model
             textures.push(t);
         }
     }
-    let (texture, tiles) = super::atlas::pack(&textures);
+    let (texture, tiles) = super::atlas::pack(&textures).ok_or_else(|| {
+        unreadable(path, &format!("{} material textures do not fit in one {side}² texture even at one texel each", textures.len(), side = super::atlas::MAX_ATLAS_SIDE))
+    })?;
     let mut mesh = MeshBuilder::default();
     for model in &models {
         let m = &model.mesh;

@@ -58,8 +58,7 @@ pub fn pipelines_for(scene: &Scene, mode: crate::scenario::TreeMode) -> Vec<Stri
     // As the renderer builds it: the scatter's coverage, with the forest pass's far-field
     // statistics (none without trees drawn).
     let canopy = scene.draws_trees() && !scene.forest.is_empty() && crate::forest::canopy::CoverageMap::for_scene(scene).total().iter().any(|&t| t > 0.0);
-    let water = (0..scene.terrain.heightmap.heights.len()).any(|k| scene.terrain.heightmap.is_water_sample(k));
-    let mut names = base_pipelines(canopy, water);
+    let mut names = base_pipelines(canopy, scene.terrain.heightmap.has_water());
     if scene.draws_trees() {
         // Every species has a light field: the renderer gets one per species.
         names.extend(super::forest::planned_names(mode, &scene.render.impostor, false));

@@ -173,7 +173,7 @@ impl TerrainPass {
         let heights = texture("terrain heights", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&hm.heights), 4);
         let snorm = |v: f32| (v.clamp(-1.0, 1.0) * 127.0).round() as i8;
         // w: 1 for water samples (terrain.sea_level_m), filtered by the sampler into the shore.
-        let water = (0..hm.heights.len()).any(|k| hm.is_water_sample(k));
+        let water = hm.has_water();
         let normal_texels: Vec<i8> = hm.normals().iter().enumerate().flat_map(|(k, n)| [snorm(n.x), snorm(n.y), snorm(n.z), if hm.is_water_sample(k) { 127 } else { 0 }]).collect();
         let normals = texture("terrain normals", wgpu::TextureFormat::Rgba8Snorm, bytemuck::cast_slice(&normal_texels), 4);
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {

@@ -136,18 +136,8 @@ pub fn load_estimated(path: &Path) -> Result<(Scenario, super::WorkEstimate), Sc
     for (k, species) in scenario.species.iter_mut().enumerate() {
         let mut mesh_facts = None;
         if let super::ModelDesc::Mesh { path: mesh, .. } = &mut species.model {
-            let resolved = base.join(&*mesh);
-            let (line, col) = locate_string(&text, &mesh.to_string_lossy()).unwrap_or((0, 0));
-            let field = format!("species[{k}].model.path");
-            if !resolved.is_file() {
-                return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
-            }
-            let bad = |message: String| ScenarioError::BadFile { path: path.to_owned(), line, col, field: field.clone(), file: resolved.clone(), message };
-            let bytes = std::fs::metadata(&resolved).map_err(|e| bad(e.to_string()))?.len();
-            if bytes > MAX_MESH_BYTES {
-                return Err(bad(format!("{bytes} bytes, more than the {MAX_MESH_BYTES} a mesh may have")));
-            }
-            let obj = std::fs::read(&resolved).map_err(|e| bad(e.to_string()))?;
+            let named = NamedFile { scenario: path, text: &text, written: mesh, field: format!("species[{k}].model.path") };
+            let (resolved, obj) = named.read(base, MAX_MESH_BYTES, "a mesh")?;
             mesh_facts = Some(super::estimate::count_obj(&obj));
             *mesh = resolved;
         }
@@ -168,21 +158,48 @@ pub fn load_estimated(path: &Path) -> Result<(Scenario, super::WorkEstimate), Sc
     Ok((scenario, estimate))
 }
 
+/// A file the scenario names: where it is written in the scenario's text, and in which field.
+struct NamedFile<'a> {
+    /// The scenario file.
+    scenario: &'a Path,
+    /// The scenario's text.
+    text: &'a str,
+    /// The file's name as the scenario writes it.
+    written: &'a Path,
+    /// Dotted path of the field.
+    field: String,
+}
+
+impl NamedFile<'_> {
+    /// The error `message` about the file `resolved`, at the line and column of its name.
+    fn bad(&self, resolved: &Path, message: String) -> ScenarioError {
+        let (line, col) = locate_string(self.text, &self.written.to_string_lossy()).unwrap_or((0, 0));
+        ScenarioError::BadFile { path: self.scenario.to_owned(), line, col, field: self.field.clone(), file: resolved.to_owned(), message }
+    }
+
+    /// The file resolved against `base`, and its bytes: refused when missing or larger than
+    /// `max_bytes`, the most `what` (e.g. "a mesh") may have.
+    fn read(&self, base: &Path, max_bytes: u64, what: &str) -> Result<(PathBuf, Vec<u8>), ScenarioError> {
+        let resolved = base.join(self.written);
+        if !resolved.is_file() {
+            let (line, col) = locate_string(self.text, &self.written.to_string_lossy()).unwrap_or((0, 0));
+            return Err(ScenarioError::MissingFile { path: self.scenario.to_owned(), line, col, field: self.field.clone(), file: resolved });
+        }
+        let bytes = std::fs::metadata(&resolved).map_err(|e| self.bad(&resolved, e.to_string()))?.len();
+        if bytes > max_bytes {
+            return Err(self.bad(&resolved, format!("{bytes} bytes, more than the {max_bytes} {what} may have")));
+        }
+        let contents = std::fs::read(&resolved).map_err(|e| self.bad(&resolved, e.to_string()))?;
+        Ok((resolved, contents))
+    }
+}
+
 /// The keyframes of the flight track `written` (as the scenario names it), and its resolved path.
 fn read_track(scenario: &Scenario, written: &Path, base: &Path, text: &str, path: &Path) -> Result<(Vec<super::CameraKeyframe>, PathBuf), ScenarioError> {
     use super::track;
-    let resolved = base.join(written);
-    let (line, col) = locate_string(text, &written.to_string_lossy()).unwrap_or((0, 0));
-    let field = "flythrough.path".to_owned();
-    if !resolved.is_file() {
-        return Err(ScenarioError::MissingFile { path: path.to_owned(), line, col, field, file: resolved });
-    }
-    let bad = |message: String| ScenarioError::BadFile { path: path.to_owned(), line, col, field: field.clone(), file: resolved.clone(), message };
-    let bytes = std::fs::metadata(&resolved).map_err(|e| bad(e.to_string()))?.len();
-    if bytes > track::MAX_TRACK_BYTES {
-        return Err(bad(format!("{bytes} bytes, more than the {} a track may have", track::MAX_TRACK_BYTES)));
-    }
-    let csv = std::fs::read_to_string(&resolved).map_err(|e| bad(format!("not a text file: {e}")))?;
+    let named = NamedFile { scenario: path, text, written, field: "flythrough.path".to_owned() };
+    let (resolved, bytes) = named.read(base, track::MAX_TRACK_BYTES, "a track")?;
+    let csv = String::from_utf8(bytes).map_err(|e| named.bad(&resolved, format!("not a text file: {e}")))?;
     let geo = crate::geo::GeoFrame::of_terrain(&scenario.terrain);
     let keys = track::parse(&csv, geo.as_ref(), scenario.flythrough.max_gap_s).map_err(|e| ScenarioError::Track {
         path: path.to_owned(),

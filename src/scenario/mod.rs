@@ -242,6 +242,28 @@ pub enum Look {
     At(#[serde(deserialize_with = "check::world_xyz_m")] (f64, f64, f64)),
 }
 
+impl Look {
+    /// Heading, pitch and roll in degrees of this look from `position`: `At` turns the camera
+    /// towards its target (which the scenario guarantees differs from `position`), roll 0.
+    pub fn angles_from(&self, position: (f64, f64, f64)) -> (f64, f64, f64) {
+        match *self {
+            Look::Angles { heading_deg, pitch_deg, roll_deg } => (heading_deg, pitch_deg, roll_deg),
+            Look::At(target) => {
+                let (h, p) = heading_pitch_deg(glam::DVec3::from(target) - glam::DVec3::from(position));
+                (h, p, 0.0)
+            }
+        }
+    }
+}
+
+/// Heading (clockwise from north, in [0, 360)) and pitch in degrees of a direction, which must
+/// not be zero.
+pub fn heading_pitch_deg(d: glam::DVec3) -> (f64, f64) {
+    let heading = d.x.atan2(d.y).to_degrees().rem_euclid(360.0);
+    let pitch = d.z.atan2(d.x.hypot(d.y)).to_degrees();
+    (heading, pitch)
+}
+
 /// How frames are rendered.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]

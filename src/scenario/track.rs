@@ -183,13 +183,7 @@ pub fn write(keys: &[CameraKeyframe], geo: Option<&GeoFrame>) -> String {
     });
     for k in keys {
         let (x, y, z) = k.position;
-        let (heading, pitch, roll) = match k.look {
-            Look::Angles { heading_deg, pitch_deg, roll_deg } => (heading_deg, pitch_deg, roll_deg),
-            Look::At((tx, ty, tz)) => {
-                let d = glam::DVec3::new(tx - x, ty - y, tz - z);
-                (d.x.atan2(d.y).to_degrees().rem_euclid(360.0), d.z.atan2(d.x.hypot(d.y)).to_degrees(), 0.0)
-            }
-        };
+        let (heading, pitch, roll) = k.look.angles_from(k.position);
         // Nine decimals of a degree are 0.1 mm; metres to 0.1 mm as well.
         let _ = match geo {
             Some(g) => {

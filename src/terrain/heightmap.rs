@@ -130,6 +130,11 @@ impl Heightmap {
         self.sea_level.is_some_and(|s| self.heights[k] <= s)
     }
 
+    /// Whether any sample is water.
+    pub fn has_water(&self) -> bool {
+        (0..self.heights.len()).any(|k| self.is_water_sample(k))
+    }
+
     /// Whether a world position is water: the samples' water flags interpolated bilinearly
     /// reach one half there. The shader draws the shore at the same line.
     pub fn water_at(&self, world: DVec2) -> bool {
