@@ -119,6 +119,52 @@ fn vs_scene(v: ModelIn, inst: TreeInstanceIn) -> ModelOut {
     return out;
 }
 
+// Where a mesh finds the sun's path through its own crown: false, in the light field's views
+// nearest the sun, as the impostors do (so that the report compares reconstruction alone);
+// true, in the shadow map the meshes cast into, for a scene drawn as geometry with no light
+// field baked (`--trees geometry`). Set per pipeline (src/render/forest/pipelines.rs).
+override PATH_FROM_MAP: bool = false;
+
+// The sun's path through its own crown to camera-relative point `rel` of a tree whose bounding
+// sphere lies `to_centre` away with `radius` (metres): how far the point lies behind the first
+// surface the sun meets on its way there, in the shadow map the meshes cast into (the near
+// cascade where it holds the point, else the far one), read between the four texels around
+// it (the nearest of the four leaves a tilted surface a texel's depth behind itself: grove
+// frame 240 at 640×360 measured 36.8 dB against the light field's path, the interpolated
+// depth 41.6 dB; a bias of a quarter to two texels more only lowered it). At most the sphere's chord
+// from where the sun's ray enters it: a surface before that is a neighbour's, whose shade
+// V(P_l) counts apart. The light field's `light_path` finds the same from its views' depths.
+fn mapped_light_path(rel: vec3<f32>, to_centre: vec3<f32>, radius: f32) -> f32 {
+    let l = frame.sun_dir.xyz;
+    let o = -to_centre;
+    let b = dot(o, l);
+    let chord = max(-b + sqrt(max(b * b - dot(o, o) + radius * radius, 0.0)), 0.0);
+    let p_near = (frame.shadow_view_proj * vec4<f32>(rel, 1.0)).xyz;
+    let p_far = (frame.shadow_far_view_proj * vec4<f32>(rel, 1.0)).xyz;
+    // `&`, not `&&`: a short circuit on the uniform half is a branch (see UNIFORM_BRANCHES).
+    let use_near = (frame.shadow_layers.x >= 0.0) & (region_share(p_near.xy, frame.shadow_near_region) >= 1.0);
+    let p = select(p_far, p_near, use_near);
+    let layer = i32(select(frame.shadow_layers.y, frame.shadow_layers.x, use_near));
+    // The maps are orthographic: their depth changes at one rate per metre towards the sun.
+    let near = frame.shadow_view_proj;
+    let far = frame.shadow_far_view_proj;
+    let rate = -select(dot(vec3<f32>(far[0][2], far[1][2], far[2][2]), l), dot(vec3<f32>(near[0][2], near[1][2], near[2][2]), l), use_near);
+    // The window a map holds wraps around its texture's edges (see `filtered_shadow`); the
+    // first surface is read between the four texels around the point.
+    let size = i32(textureDimensions(shadow_map).x);
+    let texel = vec2<f32>(p.x * 0.5 + 0.5, 0.5 - p.y * 0.5) * f32(size) - 0.5;
+    let base = vec2<i32>(floor(texel));
+    let f = texel - floor(texel);
+    var depths: array<f32, 4>;
+    for (var k = 0; k < 4; k++) {
+        let c = ((base + vec2<i32>(k & 1, k >> 1u)) % size + size) % size;
+        depths[k] = textureLoad(shadow_map, c, layer, 0);
+    }
+    let first = mix(mix(depths[0], depths[1], f.x), mix(depths[2], depths[3], f.x), f.y);
+    let behind = (p.z - first) / max(rate, 1e-12);
+    return select(0.0, clamp(behind, 0.0, chord), (frame.shadow.x >= 0.5) & (p.z <= 1.0));
+}
+
 @fragment
 fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
     if (faded_out(in.position.xy, length(in.rel_pos))) {
@@ -128,8 +174,16 @@ fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
     if (!model_albedo(in, &albedo)) {
         discard;
     }
-    // Lit as the impostors are: the sun's path through the crown from the light field's views.
-    let path = light_path(in.local, sun_view_weights(in.yaw), in.tree.w) * species.sphere.w;
+    // The sun's path through the crown, in tree heights: from the light field's views, lit
+    // as the impostors are, or from the shadow map where no light field was baked.
+    var path: f32;
+    if (PATH_FROM_MAP) {
+        let radius = species.sphere.w * in.height;
+        let to_centre = -rotate_yaw(in.local * radius, in.yaw);
+        path = mapped_light_path(in.rel_pos, to_centre, radius) / in.height;
+    } else {
+        path = light_path(in.local, sun_view_weights(in.yaw), in.tree.w) * species.sphere.w;
+    }
     let v_dot_l = dot(-normalize(in.rel_pos), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = in.rel_pos + frame.sun_dir.xyz * ((path + 0.05 * species.sphere.w) * in.height);

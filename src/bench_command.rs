@@ -42,7 +42,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<u8> {
             }
             let out = args.out;
             let (scene, ctx, lightfields, out_dir, _) =
-                open_flight(&scenario, args.adapter.as_deref(), args.cache, |s| Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name).join("bench"))))?;
+                open_flight(&scenario, args.adapter.as_deref(), args.cache, args.trees, |s| Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name).join("bench"))))?;
             if args.warmup >= scene.frame_count {
                 return Err(InputError(format!("--warmup {} leaves none of the flythrough's {} frames to measure", args.warmup, scene.frame_count)).into());
             }

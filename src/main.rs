@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use sylva::app::bake::{cook_scene, default_cache_dir};
 use sylva::app::fly::{fly, FlyOptions};
 use sylva::gpu::{self, GpuError};
-use sylva::scenario::{self, ScenarioError};
+use sylva::scenario::{self, ScenarioError, TreeMode};
 use sylva::scene::{Scene, SceneError};
 
 /// Most trees `sylva scatter` writes in one export.
@@ -37,12 +37,14 @@ fn build_scene(path: &Path, scenario: &scenario::Scenario) -> anyhow::Result<Sce
 type Flight = (Scene, gpu::GpuContext, Vec<Option<sylva::lightfield::LightFieldBake>>, PathBuf, Vec<sylva::budget::LightFieldUse>);
 
 /// Loads a scenario, opens the GPU (printing the adapter) and cooks the light fields its trees
-/// need, through the cache. `out_dir_for` checks the run's flags against the scene and names
-/// its output folder, before the GPU starts.
+/// need drawn as `trees` (the scenario's mode without it), through the cache. `out_dir_for`
+/// checks the run's flags against the scene and names its output folder, before the GPU
+/// starts.
 fn open_flight(
     scenario: &Path,
     adapter: Option<&str>,
     cache: Option<PathBuf>,
+    trees: Option<TreeMode>,
     out_dir_for: impl FnOnce(&Scene) -> anyhow::Result<PathBuf>,
 ) -> anyhow::Result<Flight> {
     let (_, scene) = load_scene(scenario)?;
@@ -50,9 +52,13 @@ fn open_flight(
     writable_dir(&out_dir)?;
     let ctx = gpu::create_headless(adapter)?;
     println!("adapter: {} ({}), driver {}", ctx.info.name, ctx.info.backend, ctx.info.driver);
-    // Every tree mode reads the light fields (geometry for the sun's path through crowns).
+    // Every impostor mode reads the light fields. Meshes alone need none: they find the sun's
+    // path through their crowns in the shadow map instead.
     let cooked = if !scene.draws_trees() {
         Vec::new()
+    } else if trees.unwrap_or(scene.render.trees) == TreeMode::Geometry {
+        tracing::info!("light fields: none baked, the trees are drawn as meshes");
+        scene.species.iter().map(|_| None).collect()
     } else {
         cook_scene(&ctx, &scene, Some(&cache.unwrap_or_else(default_cache_dir)))?
     };
@@ -86,7 +92,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             let from_env = shard_from_env.then(|| sylva::budget::FrameSelection::from_env(|k| std::env::var(k).ok())).transpose().map_err(InputError)?;
             let frames = from_env.or(shard).or(frames);
             let out = resume.or(out);
-            let (scene, ctx, lightfields, out_dir, light_fields) = open_flight(&scenario, adapter.as_deref(), cache, |s| {
+            let (scene, ctx, lightfields, out_dir, light_fields) = open_flight(&scenario, adapter.as_deref(), cache, trees, |s| {
                 // Checked before the GPU starts: a range past the flythrough's end is a wrong flag.
                 if let Some(sylva::budget::FrameSelection::Range(a, _)) = frames
                     && a >= s.frame_count
@@ -162,7 +168,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
         }
         Command::Report { kind: ReportKind::AgainstGeometry { scenario, out, frames, size, trees, cache, adapter } } => {
             let (scene, ctx, lightfields, out_dir, _) =
-                open_flight(&scenario, adapter.as_deref(), cache, |s| Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name).join("against-geometry"))))?;
+                open_flight(&scenario, adapter.as_deref(), cache, Some(TreeMode::Hybrid), |s| Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name).join("against-geometry"))))?;
             if !scene.draws_trees() {
                 return Err(anyhow::Error::new(InputError(format!("{}: the scenario draws no trees to measure", scenario.display()))));
             }

@@ -471,3 +471,26 @@ fn a_two_material_tree_renders_its_bark_and_leaves_in_their_own_colours() {
     assert!((0.4..0.6).contains(&cut), "map_d cuts out {cut} of the leaves' texels");
     assert!(m.iou > 0.7, "{m:?} ({files})");
 }
+
+/// The far-field statistics that a species drawn as geometry takes from its mesh's views,
+/// rasterised on the CPU with no light field baked (`FarField::from_mesh`), against those of
+/// its bake: the same 181 views at the same resolution, so they differ only by the texture's
+/// filtering (nearest against bilinear), the bake's 8-bit colour and how each rasteriser
+/// rounds a triangle's edge. Measured: silhouette areas within 0.03 % (oak) and 0.01 %
+/// (two-material tree), albedo within 0.0002 and δ within 0.0003; held to 0.2 %, 0.001, 0.001.
+#[test]
+fn far_field_statistics_from_the_mesh_match_the_bakes() {
+    use sylva::lightfield::far_field::FarField;
+    for species in [oak(), two_material_tree()] {
+        let name = species.name.clone();
+        let f = fixture(species);
+        let baked = FarField::from_bake(&f.bake);
+        let meshed = FarField::from_mesh(&f.scene.species[0].model, BAKE.layout, BAKE.resolution);
+        let area = baked.area_by_zenith.iter().zip(meshed.area_by_zenith).map(|(b, m)| (m / b - 1.0).abs()).fold(0.0f32, f32::max);
+        let albedo = baked.albedo.iter().zip(meshed.albedo).map(|(b, m)| (m - b).abs()).fold(0.0f32, f32::max);
+        let occlusion = (meshed.occlusion - baked.occlusion).abs();
+        eprintln!("{name}: areas within {:.2} %, albedo {albedo:.4}, δ {occlusion:.4}\n  baked {baked:?}\n  meshed {meshed:?}", 100.0 * area);
+        assert_eq!(meshed.radius, baked.radius, "{name}");
+        assert!(area < 0.002 && albedo < 0.001 && occlusion < 0.001, "{name}: areas {area}, albedo {albedo}, δ {occlusion}\n  baked {baked:?}\n  meshed {meshed:?}");
+    }
+}

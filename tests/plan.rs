@@ -140,3 +140,51 @@ fn a_frame_with_no_tree_in_view_skips_the_forest_pass() {
     assert_eq!(frames_running(&budget, "forest"), [0]);
     assert_eq!(frames_running(&budget, "shadow").first(), Some(&0));
 }
+
+/// `--trees geometry` bakes nothing: the plan says so, the run builds no light field and writes
+/// nothing into an empty cache, yet draws every tree, its meshes finding the sun's path through
+/// their crowns in the shadow map. That lighting is checked against the report's geometry
+/// frame, whose meshes read it from the light field as the impostors do: grove frame 240 at
+/// 320×180 measured 42.2 dB PSNR, with 1.1 % of pixels more than 8 levels off (held to 38 dB
+/// and 2.5 %; the nearest of four shadow texels instead of their interpolation gave 37.2 dB).
+#[test]
+fn meshes_alone_bake_nothing() {
+    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let (empty_cache, out, report) = (tmp.join("plan-geometry-cache"), tmp.join("plan-geometry"), tmp.join("plan-geometry-report"));
+    for dir in [&empty_cache, &out, &report] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+    let run = |args: &[&str], cache: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(args).arg("--cache").arg(cache).current_dir(root()).output().unwrap();
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr)
+    };
+    let plan = run(&["plan", "scenarios/grove.ron", "--trees", "geometry", "--size", "320x180"], &empty_cache);
+    assert!(plan.contains("light fields none: the trees are drawn as meshes"), "{plan}");
+    assert!(plan.contains("light fields 0.0,"), "the GPU estimate still counts light fields: {plan}");
+    let log = run(&["fly", "scenarios/grove.ron", "--trees", "geometry", "--frames", "240..241", "--size", "320x180", "--out", out.to_str().unwrap()], &empty_cache);
+    assert!(log.contains("light fields: none baked") && !log.contains("light field "), "{log}");
+    let budget: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("budget-240-241.json")).unwrap()).unwrap();
+    assert_eq!(budget["resources"]["light_fields"].as_array().unwrap().len(), 0, "{budget}");
+    assert_eq!(planned_pipelines(&plan), built_pipelines(&budget), "{plan}");
+    assert!(std::fs::read_dir(&empty_cache).map_or(true, |d| d.count() == 0), "the run wrote into the cache");
+    let frames = std::fs::read_to_string(out.join("frames-240-241.jsonl")).unwrap();
+    let record: serde_json::Value = serde_json::from_str(frames.lines().next().unwrap()).unwrap();
+    assert_eq!(record["trees_drawn"], 8, "{record}");
+
+    // The same frame from the report, its meshes lit through the light fields.
+    run(&["report", "against-geometry", "scenarios/grove.ron", "--frames", "2", "--size", "320x180", "--out", report.to_str().unwrap()], &cache());
+    let ours = image::open(out.join("frame_00240.png")).unwrap().to_rgb8();
+    let theirs = image::open(report.join("images/frame_00240_geometry.png")).unwrap().to_rgb8();
+    let (mut squares, mut off) = (0.0f64, 0usize);
+    for (a, b) in ours.pixels().zip(theirs.pixels()) {
+        let d = [0, 1, 2].map(|k| f64::from(a[k]) - f64::from(b[k]));
+        squares += d.iter().map(|d| d * d).sum::<f64>();
+        off += usize::from(d.iter().any(|d| d.abs() > 8.0));
+    }
+    let n = f64::from(ours.width() * ours.height());
+    let psnr = 10.0 * (255.0f64.powi(2) / (squares / (3.0 * n))).log10();
+    let share = off as f64 / n;
+    eprintln!("geometry lit from the shadow map against the light field's: {psnr:.2} dB, {:.2} % of pixels off by > 8", 100.0 * share);
+    assert!(psnr >= 38.0 && share <= 0.025, "{psnr:.2} dB, {share:.4} of pixels off by > 8 ({} against {})", out.join("frame_00240.png").display(), report.join("images/frame_00240_geometry.png").display());
+}

@@ -45,7 +45,9 @@ pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u
     let render = crate::scenario::RenderDesc { trees: mode, ..scene.render.clone() };
     let in_use = scene.species_in_use();
     let species = if scene.draws_trees() { in_use.iter().filter(|&&u| u).count() } else { 0 };
-    let plan = RenderPlan::for_scene(scene, &render, species);
+    // Meshes alone read no light field (see `light_fields`).
+    let geometry = mode == TreeMode::Geometry;
+    let plan = RenderPlan::for_scene(scene, &render, if geometry { 0 } else { species });
     let mut out = format!("plan of {}: {} frames at {}×{}, trees as {}\n", scene.name, scene.frame_count, size.0, size.1, mode.name());
     let _ = writeln!(out, "  passes       {}", plan.passes.join(" → "));
     for o in &plan.omitted {
@@ -55,6 +57,10 @@ pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u
     let _ = writeln!(out, "  pipelines    {}: {}", pipelines.len(), pipelines.join(", "));
     let _ = writeln!(out, "  light fields {}", light_fields(scene, &in_use, mode, cache));
     let _ = writeln!(out, "  terrain      {}", plan.terrain);
+    let mut estimate = estimate.clone();
+    if geometry {
+        estimate.gpu.lightfields = 0;
+    }
     let _ = writeln!(out, "  textures and GPU memory (estimated)\n{}", estimate.describe().lines().filter(|l| l.contains("GPU memory")).collect::<Vec<_>>().join("\n"));
     let _ = writeln!(out, "  frames");
     for r in frame_ranges(scene, size) {
@@ -72,10 +78,13 @@ pub fn describe(scene: &Scene, estimate: &WorkEstimate, mode: TreeMode, size: (u
 }
 
 /// Each species' light field: loaded from the cache, baked into it, or none for a species no
-/// tree uses.
+/// tree uses; none at all for trees drawn as meshes.
 fn light_fields(scene: &Scene, in_use: &[bool], mode: TreeMode, cache: Option<&Path>) -> String {
     if !scene.draws_trees() {
         return "none: the scenario draws no trees".into();
+    }
+    if mode == TreeMode::Geometry {
+        return "none: the trees are drawn as meshes, which find the sun's path through their crowns in the shadow map, and the far field's statistics in their own views (rasterised on the CPU)".into();
     }
     let s = scene.bake;
     let views = s.layout.count();
@@ -95,7 +104,6 @@ fn light_fields(scene: &Scene, in_use: &[bool], mode: TreeMode, cache: Option<&P
             }
         })
         .collect();
-    let why = if mode == TreeMode::Geometry { "; the meshes read them for the sun's path through the crowns" } else { "" };
     let baked = in_use.iter().filter(|&&u| u).count();
-    format!("{baked}: {}{why}", each.join("; "))
+    format!("{baked}: {}", each.join("; "))
 }

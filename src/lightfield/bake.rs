@@ -39,6 +39,15 @@ pub struct LightFieldBake {
 }
 
 impl LightFieldBake {
+    /// A light field of five views of one empty texel each: what a species drawn as geometry
+    /// with no bake binds in a light field's place (its meshes then find the sun's path in the
+    /// shadow map and never read these texels: `PATH_FROM_MAP` in shaders/tree_mesh.wgsl).
+    pub fn blank() -> Self {
+        let settings = BakeSettings { layout: ViewLayout { n: 1 }, resolution: 1, depth_bits: 16 };
+        let views = settings.layout.count() as usize;
+        LightFieldBake { settings, bounds: Bounds { center: glam::Vec3::ZERO, radius: 1.0 }, color: vec![0; 4 * views], data: vec![0; 2 * views] }
+    }
+
     /// Bytes on the GPU including mipmaps (4/3 of level 0).
     pub fn texture_bytes(&self) -> u64 {
         ((self.color.len() + self.data.len() * 2) as u64 * 4).div_ceil(3)

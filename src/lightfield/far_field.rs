@@ -1,5 +1,6 @@
-//! A species' far-field statistics, read from its light field: what the terrain's canopy layer
-//! needs to draw a forest of it too far away for impostors.
+//! A species' far-field statistics, read from its light field (or, for a species drawn as
+//! geometry with none baked, from the same views of its mesh rasterised on the CPU): what the
+//! terrain's canopy layer needs to draw a forest of it too far away for impostors.
 //!
 //! - The silhouette area of a tree of height 1 by view zenith angle: each baked view is an
 //!   orthographic picture of the bounding sphere's square (side 2r), so its coverage × (2r)²
@@ -12,7 +13,9 @@
 //! The statistics come from the same views the impostors reconstruct, so near and far read
 //! the same trees.
 
-use super::LightFieldBake;
+use super::mesh_views::{MeshRaster, ViewSums};
+use super::{LightFieldBake, ViewLayout};
+use crate::forest::model::TreeModel;
 use half::f16;
 
 /// Zenith bins: 0°, 10°, …, 90°.
@@ -38,29 +41,54 @@ impl FarField {
         let layout = bake.settings.layout;
         let res = bake.settings.resolution as usize;
         let texels = res * res;
-        let square = 4.0 * f64::from(bake.bounds.radius).powi(2);
         let lut: [f64; 256] = std::array::from_fn(|i| f64::from(super::textures::srgb_to_linear(i as u8)));
-        let (mut area, mut bin_weight) = ([0.0f64; ZENITH_BINS], [0.0f64; ZENITH_BINS]);
-        let (mut colour, mut occlusion, mut covered) = ([0.0f64; 3], 0.0f64, 0.0f64);
-        for v in 0..layout.count() as usize {
+        let views = (0..layout.count() as usize).map(|v| {
             let (c, d) = (&bake.color[v * texels * 4..(v + 1) * texels * 4], &bake.data[v * texels * 2..(v + 1) * texels * 2]);
-            let mut coverage = 0.0;
+            // Coverage is the colour's alpha, which weighs each texel's albedo and δ.
+            let mut sums = ViewSums { texels: texels as f64, ..ViewSums::default() };
             for i in 0..texels {
                 let a = f64::from(c[4 * i + 3]) / 255.0;
-                coverage += a;
+                sums.covered += a;
                 for k in 0..3 {
-                    colour[k] += a * lut[c[4 * i + k] as usize];
+                    sums.albedo[k] += a * lut[c[4 * i + k] as usize];
                 }
-                occlusion += a * f64::from(f16::from_bits(d[2 * i + 1]).to_f32());
+                sums.occlusion += a * f64::from(f16::from_bits(d[2 * i + 1]).to_f32());
             }
-            covered += coverage;
+            (layout.direction(v as u32), sums)
+        });
+        Self::from_views(views, bake.bounds.radius)
+    }
+
+    /// The statistics of `model`'s views in `layout`, rasterised on the CPU at `resolution`
+    /// (`mesh_views`): what a species drawn as geometry uses, with no light field baked. They
+    /// read the same views a bake would hold, so they match its statistics but for the
+    /// texture's filtering (nearest here, bilinear in the bake) and 8-bit colour.
+    pub fn from_mesh(model: &TreeModel, layout: ViewLayout, resolution: u32) -> Self {
+        let bounds = model.bounds();
+        let mut raster = MeshRaster::new(model, resolution);
+        let views: Vec<_> = (0..layout.count()).map(|v| (layout.direction(v), raster.view(model, bounds, &layout.basis(v)))).collect();
+        Self::from_views(views.into_iter(), bounds.radius)
+    }
+
+    /// The statistics of views in a sphere of `radius` (model units), each given by its
+    /// direction and what it shows.
+    fn from_views(views: impl Iterator<Item = (glam::DVec3, ViewSums)>, radius: f32) -> Self {
+        let square = 4.0 * f64::from(radius).powi(2);
+        let (mut area, mut bin_weight) = ([0.0f64; ZENITH_BINS], [0.0f64; ZENITH_BINS]);
+        let (mut colour, mut occlusion, mut covered) = ([0.0f64; 3], 0.0f64, 0.0f64);
+        for (direction, sums) in views {
+            covered += sums.covered;
+            for (c, a) in colour.iter_mut().zip(sums.albedo) {
+                *c += a;
+            }
+            occlusion += sums.occlusion;
             // Tent weights into the two bins around the view's zenith angle.
-            let zenith = layout.direction(v as u32).z.clamp(-1.0, 1.0).acos().to_degrees().min(90.0);
+            let zenith = direction.z.clamp(-1.0, 1.0).acos().to_degrees().min(90.0);
             let x = zenith / 10.0;
             let lo = (x.floor() as usize).min(ZENITH_BINS - 1);
             let f = x - lo as f64;
             for (bin, w) in [(lo, 1.0 - f), ((lo + 1).min(ZENITH_BINS - 1), f)] {
-                area[bin] += w * coverage / texels as f64 * square;
+                area[bin] += w * sums.covered / sums.texels.max(1.0) * square;
                 bin_weight[bin] += w;
             }
         }
@@ -70,7 +98,7 @@ impl FarField {
             area_by_zenith: area.map(|a| a as f32),
             albedo,
             occlusion: if covered > 0.0 { (occlusion / covered) as f32 } else { 1.0 },
-            radius: bake.bounds.radius,
+            radius,
         }
     }
 

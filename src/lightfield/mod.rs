@@ -4,6 +4,7 @@
 pub mod bake;
 pub mod cache;
 pub mod far_field;
+pub mod mesh_views;
 pub mod textures;
 pub mod views;
 

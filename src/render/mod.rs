@@ -132,9 +132,10 @@ fn canopy_layer(device: &wgpu::Device, queue: &wgpu::Queue, map: &CoverageMap, f
 impl Renderer {
     /// Uploads `scene` and builds the pipelines its plan needs, for colour targets of
     /// `color_format`. `lightfields` holds one cooked light field per species, in order (see
-    /// `lightfield::cook`): every tree mode reads it (the meshes for the sun's path through
-    /// the crown), and a species without one is not drawn. It may be empty for scenes
-    /// without trees.
+    /// `lightfield::cook`): every impostor mode reads it, and so do the meshes (for the sun's
+    /// path through the crown, lit as the impostors are). A species without one draws no
+    /// impostor; drawn as geometry, its meshes find that path in the shadow map instead. It
+    /// may be empty for scenes without trees.
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,

@@ -60,8 +60,7 @@ pub fn pipelines_for(scene: &Scene, mode: crate::scenario::TreeMode) -> Vec<Stri
     let canopy = scene.draws_trees() && !scene.forest.is_empty() && crate::forest::canopy::CoverageMap::for_scene(scene).total().iter().any(|&t| t > 0.0);
     let mut names = base_pipelines(canopy, scene.terrain.heightmap.has_water());
     if scene.draws_trees() {
-        // Every species has a light field: the renderer gets one per species.
-        names.extend(super::forest::planned_names(mode, &scene.render.impostor, false));
+        names.extend(super::forest::planned_names(mode, &scene.render.impostor));
     }
     names.sort();
     names

@@ -144,7 +144,7 @@ impl ForestPass {
             };
             pass.set_scissor_rect(origin.0 + x, origin.1 + y, w, h);
             pass.set_bind_group(1, &self.light_inputs(device, targets, ids, list), &[]);
-            s.bind(&mut pass);
+            s.bind(&mut pass, false);
             pass.set_stencil_reference(stencil_mark(k));
             pass.set_pipeline(&self.pipelines[&key]);
             pass.draw(0..3, 0..1);
@@ -159,7 +159,7 @@ impl ForestPass {
             for (_, pipeline) in lights {
                 pass.set_pipeline(pipeline);
                 for s in &self.species {
-                    if s.bind(&mut pass) {
+                    if s.bind(&mut pass, false) {
                         pass.draw(0..3, 0..1);
                     }
                 }

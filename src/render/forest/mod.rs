@@ -50,13 +50,23 @@ enum Role {
     Mid = 3,
 }
 
+/// Texels a side of the views `FarField::from_mesh` rasterises (at most; the bake's own
+/// resolution where lower): the statistics are sums over a view, which a coarser raster
+/// estimates as well, and the CPU pays for every texel of 181 views.
+const MESH_STATISTICS_RESOLUTION: u32 = 128;
+
 struct SpeciesGpu {
     model: ModelBuffers,
     /// The model's bounding sphere (computed once: it walks every vertex).
     bounds: crate::forest::Bounds,
     lightfield: Option<(LightFieldTextures, LightFieldBake)>,
-    /// The light field's far-field statistics: the crowns' silhouette towards the sun, for the
-    /// stand's shade beyond the shadow maps.
+    /// For a species in use without a light field: a blank one's bind group, which its meshes
+    /// bind in geometry mode (they then read the shadow map instead: see
+    /// `ForestPass::meshes_read_map`).
+    blank: Option<LightFieldTextures>,
+    /// The far-field statistics: the crowns' silhouette towards the sun, for the stand's shade
+    /// beyond the shadow maps, and the canopy layer's. From the light field, or from the mesh's
+    /// own views where the species in use has none (`FarField::from_mesh`).
     far_field: Option<FarField>,
     /// Whether a placed tree or a forest layer uses the species (one that none uses has no
     /// light field, and needs no pipeline for drawing it without one).
@@ -94,13 +104,16 @@ enum Proxy<'a> {
 
 impl SpeciesGpu {
     /// Binds the species' light field (group 2) and uniforms (group 3), which every tree
-    /// pipeline reads; false, binding nothing, for a species without a light field (its trees
+    /// pipeline reads; for meshes (`geometry`), a blank light field where the species has
+    /// none. False, binding nothing, for impostors of a species without a light field (they
     /// are not drawn).
-    fn bind(&self, pass: &mut wgpu::RenderPass<'_>) -> bool {
-        let Some((textures, _)) = &self.lightfield else {
-            return false;
+    fn bind(&self, pass: &mut wgpu::RenderPass<'_>, geometry: bool) -> bool {
+        let group = match (&self.lightfield, &self.blank) {
+            (Some((textures, _)), _) => &textures.bind_group,
+            (None, Some(blank)) if geometry => &blank.bind_group,
+            _ => return false,
         };
-        pass.set_bind_group(2, &textures.bind_group, &[]);
+        pass.set_bind_group(2, group, &[]);
         pass.set_bind_group(3, &self.uniform_group, &[]);
         true
     }
@@ -215,14 +228,17 @@ impl ForestPass {
         };
         let in_use = scene.species_in_use();
         pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.of(k), in_use[k])).collect();
-        for (k, s) in scene.species.iter().enumerate().filter(|&(k, _)| in_use[k] && lightfields.of(k).is_none()) {
-            tracing::warn!("species {k} ({}) has no light field: its trees are not drawn", s.name);
+        if mode != TreeMode::Geometry {
+            for (k, s) in scene.species.iter().enumerate().filter(|&(k, _)| in_use[k] && lightfields.of(k).is_none()) {
+                tracing::warn!("species {k} ({}) has no light field: its trees are not drawn", s.name);
+            }
         }
         pass.set_mode(device, mode, &scene.render.impostor);
         pass
     }
 
-    /// Uploads species `k` of `scene` with its light field (none: its trees are not drawn).
+    /// Uploads species `k` of `scene` with its light field (none: its trees are drawn only as
+    /// meshes, in geometry mode).
     fn upload_species(&self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: Option<&LightFieldBake>, in_use: bool) -> SpeciesGpu {
         let s = &scene.species[k];
         let count = scene.trees.iter().filter(|t| t.species == k).count().max(1);
@@ -241,7 +257,16 @@ impl ForestPass {
             model: ModelBuffers::new(device, queue, &self.model_layout, &s.model),
             bounds: s.model.bounds(),
             lightfield: lightfield.map(|b| (LightFieldTextures::new(device, queue, &self.lightfield_layout, b), b.clone())),
-            far_field: lightfield.map(FarField::from_bake),
+            blank: (lightfield.is_none() && in_use).then(|| LightFieldTextures::new(device, queue, &self.lightfield_layout, &LightFieldBake::blank())),
+            far_field: match lightfield {
+                Some(bake) => Some(FarField::from_bake(bake)),
+                None => in_use.then(|| {
+                    let (start, resolution) = (std::time::Instant::now(), scene.bake.resolution.min(MESH_STATISTICS_RESOLUTION));
+                    let field = FarField::from_mesh(&s.model, scene.bake.layout, resolution);
+                    tracing::info!("{}: far-field statistics from its mesh's {} views at {resolution}² in {:.2} s", s.name, scene.bake.layout.count(), start.elapsed().as_secs_f64());
+                    field
+                }),
+            },
             in_use,
             uniforms,
             uniform_group,
@@ -303,11 +328,12 @@ impl ForestPass {
         // Every tree that writes depth first, so that the billboards' marks stand only where
         // they are nearest.
         let mut cards: Vec<light::CardDraw<'_>> = Vec::new();
+        let geometry = self.mode == TreeMode::Geometry;
         for (k, s) in self.species.iter().enumerate() {
-            if !s.bind(&mut pass) {
+            if !s.bind(&mut pass, geometry) {
                 continue;
             }
-            if self.mode == TreeMode::Geometry {
+            if geometry {
                 if s.near.count > 0 {
                     pass.set_pipeline(&self.pipelines[&(TreeMode::Geometry, Role::All)]);
                     s.draw_list(&mut pass, &s.near, Proxy::Mesh);
@@ -333,7 +359,7 @@ impl ForestPass {
         }
         for &(k, list, key) in &cards {
             let s = &self.species[k];
-            s.bind(&mut pass);
+            s.bind(&mut pass, false);
             pass.set_stencil_reference(light::stencil_mark(k));
             pass.set_pipeline(&self.depth_pipelines[&key]);
             s.draw_list(&mut pass, list, Proxy::Card(&self.card_indices));
@@ -356,8 +382,9 @@ impl ForestPass {
     /// The clipper drops every triangle, so no pixel changes. The billboards' light is warmed
     /// up in `record_light`.
     fn warm_up(&self, pass: &mut ProbedPass<'_>) {
+        let geometry = self.mode == TreeMode::Geometry;
         for s in &self.species {
-            if !s.bind(pass) {
+            if !s.bind(pass, geometry) {
                 continue;
             }
             for (key, pipeline) in &self.pipelines {
@@ -389,7 +416,7 @@ impl ForestPass {
         for s in &self.species {
             // Drawn even when empty: a band's draws are then one per species, whatever trees it
             // holds, and the bench compares work, not where the trees fall.
-            if !s.bind(pass) {
+            if !s.bind(pass, mode == TreeMode::Geometry) {
                 continue;
             }
             let proxy = if mode == TreeMode::Geometry {

@@ -30,9 +30,9 @@ pub(crate) fn wanted_mid(mode: TreeMode, impostor: &ImpostorParams) -> bool {
 }
 
 /// The forest's colour pipelines, by (mode, role), and the shadow casters' mode that drawing
-/// trees in `mode` with `impostor` needs; `geometry_too` where some species has no light field
-/// (it is drawn as geometry whatever the mode).
-fn wanted(mode: TreeMode, impostor: &ImpostorParams, geometry_too: bool) -> (Vec<(TreeMode, Role)>, TreeMode) {
+/// trees in `mode` with `impostor` needs. (A species without a light field is drawn only in
+/// geometry mode, so it needs no pipeline of its own.)
+fn wanted(mode: TreeMode, impostor: &ImpostorParams) -> (Vec<(TreeMode, Role)>, TreeMode) {
     let mut keys = vec![(mode, Role::All)];
     if wanted_far(mode, impostor.far_mode) {
         keys.extend([(mode, Role::Near), (impostor.far_mode, Role::Far)]);
@@ -40,7 +40,7 @@ fn wanted(mode: TreeMode, impostor: &ImpostorParams, geometry_too: bool) -> (Vec
     if wanted_mid(mode, impostor) {
         keys.push((impostor.mid_mode, Role::Mid));
     }
-    if mode == TreeMode::Geometry || geometry_too {
+    if mode == TreeMode::Geometry {
         keys.push((TreeMode::Geometry, Role::All));
     }
     keys.dedup();
@@ -66,12 +66,19 @@ fn names(keys: &[(TreeMode, Role)], casters: &[TreeMode]) -> Vec<String> {
 
 /// The forest pipelines a renderer compiles for trees drawn in `mode` with `impostor` (see
 /// [`ForestPass::set_mode`]), without a device: what `sylva plan` prints.
-pub(crate) fn planned_names(mode: TreeMode, impostor: &ImpostorParams, geometry_too: bool) -> Vec<String> {
-    let (keys, caster) = wanted(mode, impostor, geometry_too);
+pub(crate) fn planned_names(mode: TreeMode, impostor: &ImpostorParams) -> Vec<String> {
+    let (keys, caster) = wanted(mode, impostor);
     names(&keys, &[caster])
 }
 
 impl ForestPass {
+    /// Whether the meshes read the sun's path through their crowns from the shadow map: when
+    /// a species in use has no light field (`--trees geometry` bakes none), all of them do, so
+    /// that every mesh is lit alike.
+    fn meshes_read_map(&self) -> bool {
+        self.species.iter().any(|s| s.in_use && s.lightfield.is_none())
+    }
+
     /// The names of the pipelines compiled so far (see [`planned_names`]).
     pub fn pipeline_names(&self) -> Vec<String> {
         let keys: Vec<(TreeMode, Role)> = self.pipelines.keys().copied().collect();
@@ -109,11 +116,11 @@ impl ForestPass {
 
     /// Switches how trees are drawn, near, (impostor modes only) between the mid and the far
     /// switch, and beyond the far distance (`impostor`'s modes), building the pipelines needed
-    /// the first time. A species without a light field is drawn as geometry whatever the mode.
+    /// the first time. A species without a light field is drawn only in geometry mode.
     pub fn set_mode(&mut self, device: &wgpu::Device, mode: TreeMode, impostor: &ImpostorParams) {
         self.mode = mode;
         self.impostor = *impostor;
-        let (wanted, caster) = wanted(mode, impostor, self.species.iter().any(|s| s.in_use && s.lightfield.is_none()));
+        let (wanted, caster) = wanted(mode, impostor);
         for key in wanted {
             self.unwarmed |= !self.pipelines.contains_key(&key) || (card_proxy(key.0, key.1, false) && !self.depth_pipelines.contains_key(&key));
             if !self.pipelines.contains_key(&key) {
@@ -157,7 +164,10 @@ impl ForestPass {
             })),
             ("ROLE", f64::from(role as u32)),
         ];
-        let options = wgpu::PipelineCompilationOptions { constants: if geometry { &[] } else { &mode_constant }, ..Default::default() };
+        // Meshes find the sun's path through their crowns in the shadow map where a species
+        // in use has no light field (`PATH_FROM_MAP` in shaders/tree_mesh.wgsl).
+        let mesh_constant = [("PATH_FROM_MAP", if self.meshes_read_map() { 1.0 } else { 0.0 })];
+        let options = wgpu::PipelineCompilationOptions { constants: if geometry { &mesh_constant } else { &mode_constant }, ..Default::default() };
         let vertex_buffers = if geometry {
             vec![Some(vertex_layout()), Some(instance_layout())]
         } else if light {

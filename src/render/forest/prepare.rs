@@ -87,11 +87,14 @@ impl ForestPass {
             s.far.upload_sorted(device, queue, far);
             s.crossfade = lod_on && s.lightfield.is_some();
             s.mid_drawn = mid_on && s.crossfade;
-            if let Some((_, bake)) = &s.lightfield {
-                let b = bake.bounds;
+            // A species without a light field is drawn only as meshes, which read its sphere,
+            // far field and fade; they read no views (its blank light field's are 1 texel).
+            if s.lightfield.is_some() || s.blank.is_some() {
+                let b = s.lightfield.as_ref().map_or(s.bounds, |(_, bake)| bake.bounds);
+                let (views, resolution) = s.lightfield.as_ref().map_or((1, 1), |(_, bake)| (bake.settings.layout.n, bake.settings.resolution));
                 let u = SpeciesUniforms {
                     sphere: [b.center.x, b.center.y, b.center.z, b.radius],
-                    counts: [bake.settings.layout.n, params.max_iterations, params.ray_steps, bake.settings.resolution],
+                    counts: [views, params.max_iterations, params.ray_steps, resolution],
                     params: [params.tolerance as f32, params.hybrid_threshold as f32, pixel_angle as f32, s.far_field.map_or(0.0, |f| f.sun_area(sun_mu)) as f32],
                     lod: [switch.far_distance_m as f32, switch.metres_per_radius as f32, forest_fade.0 as f32, forest_fade.1 as f32],
                     area: s.far_field.map_or([0.0; 4], |f| { let c = f.area_fit(); [c[0], c[1], c[2], 0.0] }),
