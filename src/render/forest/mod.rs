@@ -60,17 +60,14 @@ struct SpeciesGpu {
     /// The model's bounding sphere (computed once: it walks every vertex).
     bounds: crate::forest::Bounds,
     lightfield: Option<(LightFieldTextures, LightFieldBake)>,
-    /// For a species in use without a light field: a blank one's bind group, which its meshes
-    /// bind in geometry mode (they then read the shadow map instead: see
+    /// For a species in use without a light field in a pass built to draw meshes: a blank
+    /// one's bind group, which its meshes bind (they then read the shadow map instead: see
     /// `ForestPass::meshes_read_map`).
     blank: Option<LightFieldTextures>,
     /// The far-field statistics: the crowns' silhouette towards the sun, for the stand's shade
     /// beyond the shadow maps, and the canopy layer's. From the light field, or from the mesh's
     /// own views where the species in use has none (`FarField::from_mesh`).
     far_field: Option<FarField>,
-    /// Whether a placed tree or a forest layer uses the species (one that none uses has no
-    /// light field, and needs no pipeline for drawing it without one).
-    in_use: bool,
     uniforms: wgpu::Buffer,
     uniform_group: wgpu::BindGroup,
     /// All trees, or those before the first switch when the crossfade is on.
@@ -227,8 +224,9 @@ impl ForestPass {
             unwarmed: true,
         };
         let in_use = scene.species_in_use();
-        pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.of(k), in_use[k])).collect();
-        if mode != TreeMode::Geometry {
+        let meshes = mode == TreeMode::Geometry;
+        pass.species = (0..scene.species.len()).map(|k| pass.upload_species(device, queue, scene, k, lightfields.of(k), in_use[k] && meshes)).collect();
+        if !meshes {
             for (k, s) in scene.species.iter().enumerate().filter(|&(k, _)| in_use[k] && lightfields.of(k).is_none()) {
                 tracing::warn!("species {k} ({}) has no light field: its trees are not drawn", s.name);
             }
@@ -237,9 +235,10 @@ impl ForestPass {
         pass
     }
 
-    /// Uploads species `k` of `scene` with its light field (none: its trees are drawn only as
-    /// meshes, in geometry mode).
-    fn upload_species(&self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: Option<&LightFieldBake>, in_use: bool) -> SpeciesGpu {
+    /// Uploads species `k` of `scene` with its light field. Without one, its trees are drawn
+    /// only where `meshes` (trees use it and the pass is built to draw meshes): it then gets a
+    /// blank light field and the far-field statistics of its mesh. Otherwise they are not drawn.
+    fn upload_species(&self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: Option<&LightFieldBake>, meshes: bool) -> SpeciesGpu {
         let s = &scene.species[k];
         let count = scene.trees.iter().filter(|t| t.species == k).count().max(1);
         let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
@@ -257,17 +256,16 @@ impl ForestPass {
             model: ModelBuffers::new(device, queue, &self.model_layout, &s.model),
             bounds: s.model.bounds(),
             lightfield: lightfield.map(|b| (LightFieldTextures::new(device, queue, &self.lightfield_layout, b), b.clone())),
-            blank: (lightfield.is_none() && in_use).then(|| LightFieldTextures::new(device, queue, &self.lightfield_layout, &LightFieldBake::blank())),
+            blank: (lightfield.is_none() && meshes).then(|| LightFieldTextures::new(device, queue, &self.lightfield_layout, &LightFieldBake::blank())),
             far_field: match lightfield {
                 Some(bake) => Some(FarField::from_bake(bake)),
-                None => in_use.then(|| {
+                None => meshes.then(|| {
                     let (start, resolution) = (std::time::Instant::now(), scene.bake.resolution.min(MESH_STATISTICS_RESOLUTION));
                     let field = FarField::from_mesh(&s.model, scene.bake.layout, resolution);
                     tracing::info!("{}: far-field statistics from its mesh's {} views at {resolution}² in {:.2} s", s.name, scene.bake.layout.count(), start.elapsed().as_secs_f64());
                     field
                 }),
             },
-            in_use,
             uniforms,
             uniform_group,
             near: InstanceList::new(device, count),
@@ -294,8 +292,7 @@ impl ForestPass {
     /// Replaces species `k`'s mesh and light field after its model changed; the other
     /// species and the pipelines stay.
     pub fn replace_species(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene, k: usize, lightfield: &LightFieldBake) {
-        let in_use = scene.species_in_use()[k];
-        self.species[k] = self.upload_species(device, queue, scene, k, Some(lightfield), in_use);
+        self.species[k] = self.upload_species(device, queue, scene, k, Some(lightfield), false);
     }
 
     /// Records the forest's two passes over the terrain's colour and depth: the trees, with

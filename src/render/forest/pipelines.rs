@@ -73,10 +73,10 @@ pub(crate) fn planned_names(mode: TreeMode, impostor: &ImpostorParams) -> Vec<St
 
 impl ForestPass {
     /// Whether the meshes read the sun's path through their crowns from the shadow map: when
-    /// a species in use has no light field (`--trees geometry` bakes none), all of them do, so
-    /// that every mesh is lit alike.
+    /// a species they draw has no light field (`--trees geometry` bakes none), all of them do,
+    /// so that every mesh is lit alike.
     fn meshes_read_map(&self) -> bool {
-        self.species.iter().any(|s| s.in_use && s.lightfield.is_none())
+        self.species.iter().any(|s| s.blank.is_some())
     }
 
     /// The names of the pipelines compiled so far (see [`planned_names`]).
