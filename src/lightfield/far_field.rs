@@ -65,9 +65,22 @@ impl FarField {
     /// texture's filtering (nearest here, bilinear in the bake) and 8-bit colour.
     pub fn from_mesh(model: &TreeModel, layout: ViewLayout, resolution: u32) -> Self {
         let bounds = model.bounds();
-        let mut raster = MeshRaster::new(model, resolution);
-        let views: Vec<_> = (0..layout.count()).map(|v| (layout.direction(v), raster.view(model, bounds, &layout.basis(v)))).collect();
-        Self::from_views(views.into_iter(), bounds.radius)
+        // The views are independent: each thread rasterises every n-th one into its own
+        // raster, and the sums are taken in view order whatever the threads (the same result).
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, 8) as u32;
+        let mut views: Vec<_> = std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..threads)
+                .map(|first| {
+                    scope.spawn(move || {
+                        let mut raster = MeshRaster::new(model, resolution);
+                        (first..layout.count()).step_by(threads as usize).map(|v| (v, raster.view(model, bounds, &layout.basis(v)))).collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            workers.into_iter().flat_map(|w| w.join().expect("a view raster thread panicked")).collect()
+        });
+        views.sort_by_key(|&(v, _)| v);
+        Self::from_views(views.into_iter().map(|(v, sums)| (layout.direction(v), sums)), bounds.radius)
     }
 
     /// The statistics of views in a sphere of `radius` (model units), each given by its
