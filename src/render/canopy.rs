@@ -165,32 +165,49 @@ fn encode(texel: &[f32; CHANNELS], scale: &[f32; CHANNELS]) -> [u8; CHANNELS] {
     std::array::from_fn(|c| ((texel[c] / scale[c]).clamp(0.0, 1.0).sqrt() * 255.0).round() as u8)
 }
 
-/// The map's levels: level 0, then each a box filter of the one before (density averages,
-/// so the mean over any area stays), down to 1×1.
+/// The map's levels: level 0, then each a box filter of the one before over each texel's
+/// footprint (`footprints`: density averages, so the mean over any area stays), down to 1×1.
 fn mip_chain(map: &CoverageMap) -> Vec<(usize, usize, Vec<[f32; CHANNELS]>)> {
     let mut levels = vec![(map.width, map.height, map.density.clone())];
     while let Some((w, h, prev)) = levels.last().filter(|(w, h, _)| *w > 1 || *h > 1) {
         let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let (along_x, along_y) = (footprints(*w, nw), footprints(*h, nh));
         let mut next = vec![[0.0f32; CHANNELS]; nw * nh];
-        for j in 0..nh {
-            for i in 0..nw {
+        for (j, rows) in along_y.iter().enumerate() {
+            for (i, columns) in along_x.iter().enumerate() {
                 let mut sum = [0.0f32; CHANNELS];
-                let mut n = 0.0;
-                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                    let (x, y) = (2 * i + dx, 2 * j + dy);
-                    if x < *w && y < *h {
-                        for c in 0..CHANNELS {
-                            sum[c] += prev[y * w + x][c];
+                for &(y, wy) in rows {
+                    for &(x, wx) in columns {
+                        for (s, v) in sum.iter_mut().zip(prev[y * w + x]) {
+                            *s += wx * wy * v;
                         }
-                        n += 1.0;
                     }
                 }
-                next[j * nw + i] = sum.map(|s| s / n);
+                next[j * nw + i] = sum;
             }
         }
         levels.push((nw, nh, next));
     }
     levels
+}
+
+/// For each of the `to` texels of the next level along one axis, the texels of the `from` of
+/// this one that its footprint covers, with the share of the footprint each covers (summing
+/// to 1). The GPU sizes a level by halving and rounding down, so a texel of the next level
+/// spans `from / to` texels: 2 where `from` is even, a little more where it is odd. Averaging
+/// two by two would leave the odd last texel out, and draw each coarser level's forest a
+/// little past where it stands (up to a texel of the level before, at the far edge).
+fn footprints(from: usize, to: usize) -> Vec<Vec<(usize, f32)>> {
+    let span = from as f64 / to as f64;
+    (0..to)
+        .map(|i| {
+            let (lo, hi) = (i as f64 * span, (i + 1) as f64 * span);
+            (lo.floor() as usize..(hi.ceil() as usize).min(from))
+                .map(|x| (x, ((hi.min(x as f64 + 1.0) - lo.max(x as f64)) / span) as f32))
+                .filter(|&(_, w)| w > 0.0)
+                .collect()
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -219,6 +236,43 @@ mod tests {
         let mean = |t: &[[f32; 4]]| t.iter().map(|v| v[0]).sum::<f32>() / t.len() as f32;
         for l in &levels {
             assert!((mean(&l.2) - mean(&m.density)).abs() < 1e-4);
+        }
+    }
+
+    /// An odd-sized map keeps its mean at every level, and a forest in its last column stays
+    /// at the far edge of the coarser levels. Averaged two by two, the 5×3 map's last column
+    /// and row were left out: its level 1 read no forest at all.
+    #[test]
+    fn odd_sized_levels_keep_the_last_column_and_row() {
+        let m = map(5, 3, |i, j| if i == 4 || j == 2 { 1.0 } else { 0.0 });
+        let levels = mip_chain(&m);
+        assert_eq!(levels.iter().map(|l| (l.0, l.1)).collect::<Vec<_>>(), vec![(5, 3), (2, 1), (1, 1)]);
+        let mean = |t: &[[f32; 4]]| t.iter().map(|v| v[0]).sum::<f32>() / t.len() as f32;
+        for l in &levels {
+            assert!((mean(&l.2) - mean(&m.density)).abs() < 1e-5, "level {}×{}: {:?}", l.0, l.1, l.2);
+        }
+        // Level 1's right texel spans columns 2.5..5: its share of the forest column is 0.4,
+        // the bottom row a third of each; the left texel, columns 0..2.5, holds only the row.
+        let level1 = &levels[1].2;
+        assert!((level1[0][0] - 1.0 / 3.0).abs() < 1e-5 && (level1[1][0] - (0.4 + 0.6 / 3.0)).abs() < 1e-5, "{level1:?}");
+    }
+
+    #[test]
+    fn footprints_share_each_texel_out_whole() {
+        for (from, to) in [(8, 4), (9, 4), (939, 469), (3, 1), (1, 1)] {
+            let f = footprints(from, to);
+            assert_eq!(f.len(), to);
+            for row in &f {
+                assert!((row.iter().map(|&(_, w)| w).sum::<f32>() - 1.0).abs() < 1e-5, "{from}→{to}: {row:?}");
+            }
+            // Every source texel counts in all as much as every other: from/to of a target.
+            let mut total = vec![0.0f64; from];
+            for row in &f {
+                for &(x, w) in row {
+                    total[x] += f64::from(w);
+                }
+            }
+            assert!(total.iter().all(|&t| (t - to as f64 / from as f64).abs() < 1e-5), "{from}→{to}: {total:?}");
         }
     }
 
