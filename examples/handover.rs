@@ -5,10 +5,11 @@
 //! canopy-only picture, their ratio, and the scene's tree share and tree and floor luminance.
 //!
 //! ```text
-//! cargo run --release --example handover -- 640x360 300 3000 [--sun 20] [--no-billboards]
+//! cargo run --release --example handover -- 640x360 300 3000 [--sun 20] [--slope 20] [--no-billboards]
 //! ```
 //!
-//! (size, trees per hectare, R in metres; `--no-billboards` draws every tree in the main mode.
+//! (size, trees per hectare, R in metres; `--slope` tilts the ground by so many degrees, rising
+//! ahead of the camera, or falling away where negative; `--no-billboards` draws every tree in the main mode.
 //! The camera's nearest ground lies 1.19 km away, so an R of 3 km shows impostors before the
 //! band.)
 
@@ -23,18 +24,20 @@ fn main() -> anyhow::Result<()> {
     let size = positional.first().map_or("640x360", |s| s.as_str());
     let density_per_ha: f64 = positional.get(1).map_or(Ok(300.0), |d| d.parse())?;
     let reach_m: f64 = positional.get(2).map_or(Ok(3_000.0), |d| d.parse())?;
-    let elevation_deg: f64 = args.iter().position(|a| a == "--sun").and_then(|k| args.get(k + 1)).map_or(Ok(45.0), |e| e.parse())?;
+    let flag = |name: &str, default: f64| args.iter().position(|a| a == name).and_then(|k| args.get(k + 1)).map_or(Ok(default), |e| e.parse::<f64>());
+    let elevation_deg = flag("--sun", 45.0)?;
+    let slope_deg = flag("--slope", 0.0)?;
     let (w, h) = size.split_once('x').ok_or_else(|| anyhow::anyhow!("size {size}: expected WxH"))?;
     let size = sylva::scenario::check_image_size(w.parse()?, h.parse()?).map_err(anyhow::Error::msg)?;
     let ctx = sylva::gpu::create_headless(None)?;
     let dense = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/dense.ron");
-    let mut stand = handover::flat_stand(&Scene::build(&sylva::scenario::load_file(&dense)?)?, density_per_ha, reach_m);
+    let mut stand = handover::sloped_stand(&Scene::build(&sylva::scenario::load_file(&dense)?)?, density_per_ha, reach_m, slope_deg);
     if args.iter().any(|a| a == "--no-billboards") {
         stand.render.impostor.far_mode = stand.render.trees;
     }
     let cache = sylva::app::bake::default_cache_dir();
     let lightfields: Vec<Option<LightFieldBake>> = sylva::app::bake::cook_scene(&ctx, &stand, Some(&cache))?.into_iter().map(|c| c.map(|c| c.bake)).collect();
-    println!("{density_per_ha} trees/ha, impostors to R = {reach_m:.0} m (the band from {:.0} m), the sun {elevation_deg}° high, {}x{}", 0.8 * reach_m, size.0, size.1);
+    println!("{density_per_ha} trees/ha, impostors to R = {reach_m:.0} m (the band from {:.0} m), the sun {elevation_deg}° high, ground sloped {slope_deg}°, {}x{}", 0.8 * reach_m, size.0, size.1);
     for (name, azimuth_deg) in [("front-lit (sun behind)", 180.0), ("back-lit (sun ahead)", 0.0)] {
         let rings = handover::measure(&ctx, &stand, &lightfields, SunPosition { azimuth_deg, elevation_deg }, size, 100.0, 3.0 * reach_m);
         println!("\n{name}\n  ring m   pixels   scene   canopy   scene/canopy   tree share   tree L   floor L");

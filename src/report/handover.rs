@@ -24,6 +24,8 @@ use glam::{DVec2, DVec3};
 /// The flat ground's height and side, metres.
 const GROUND_M: f64 = 100.0;
 const SIDE_M: f64 = 20_000.0;
+/// Where the camera stands, metres north of the ground's southern edge.
+const CAMERA_Y_M: f64 = 3_000.0;
 /// The camera's height above the ground and its pitch.
 const ALTITUDE_M: f64 = 1_000.0;
 const PITCH_DEG: f64 = -30.0;
@@ -51,10 +53,18 @@ pub struct Ring {
 /// The set-up: `scene`'s first scattered layer alone (no placed trees), on flat ground at
 /// `density_per_ha` everywhere, impostors to `reach_m`, haze off. `measure` sets the sun.
 pub fn flat_stand(scene: &Scene, density_per_ha: f64, reach_m: f64) -> Scene {
+    sloped_stand(scene, density_per_ha, reach_m, 0.0)
+}
+
+/// `flat_stand` on a plane rising `slope_deg` towards the north, where the camera looks (a
+/// negative slope falls away from it), through the flat ground's height under the camera.
+pub fn sloped_stand(scene: &Scene, density_per_ha: f64, reach_m: f64, slope_deg: f64) -> Scene {
     let mut s = scene.clone();
-    let hm = Heightmap::from_rows_north_first(2, 2, &[GROUND_M as f32; 4], DVec2::ZERO, DVec2::splat(SIDE_M));
+    let rise = slope_deg.to_radians().tan();
+    let (south, north) = (GROUND_M - CAMERA_Y_M * rise, GROUND_M + (SIDE_M - CAMERA_Y_M) * rise);
+    let hm = Heightmap::from_rows_north_first(2, 2, &[north as f32, north as f32, south as f32, south as f32], DVec2::ZERO, DVec2::splat(SIDE_M));
     s.terrain = Terrain::from_heightmap(hm, 32);
-    s.height_range_m = (GROUND_M, GROUND_M);
+    s.height_range_m = (south.min(north), south.max(north));
     s.trees.clear();
     s.forest.truncate(1);
     s.render.visibility_m = 1.0e7;
@@ -62,7 +72,7 @@ pub fn flat_stand(scene: &Scene, density_per_ha: f64, reach_m: f64) -> Scene {
     for layer in &mut s.forest {
         layer.density_per_m2 = density_per_ha / 10_000.0;
         layer.slope_deg = (0.0, 90.0);
-        layer.altitude_m = (0.0, 10_000.0);
+        layer.altitude_m = (-10_000.0, 10_000.0);
         layer.mask = None;
     }
     s
@@ -97,15 +107,17 @@ fn render(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightField
     Picture { luminance, depth: target.read_depth(&ctx.device) }
 }
 
-/// Distance from the camera to where pixel (x, y)'s ray meets the flat ground, if it does.
-fn ground_distance(camera: &CameraPose, size: (u32, u32), x: u32, y: u32) -> Option<f64> {
+/// Distance from the camera to where pixel (x, y)'s ray meets the ground, a plane rising
+/// northward by `rise` a metre (0: flat) through `GROUND_M` under the camera, if it does.
+fn ground_distance(camera: &CameraPose, size: (u32, u32), x: u32, y: u32, rise: f64) -> Option<f64> {
     let (forward, right, up) = camera.basis();
     let t = (FOV_Y_DEG.to_radians() * 0.5).tan();
     let aspect = f64::from(size.0) / f64::from(size.1);
     let nx = (f64::from(x) + 0.5) / f64::from(size.0) * 2.0 - 1.0;
     let ny = 1.0 - (f64::from(y) + 0.5) / f64::from(size.1) * 2.0;
     let dir = forward + right * (nx * t * aspect) + up * (ny * t);
-    let s = (GROUND_M - camera.position.z) / dir.z;
+    let normal = DVec3::new(0.0, -rise, 1.0).normalize();
+    let s = (GROUND_M - camera.position.z) * normal.z / dir.dot(normal);
     (s > 0.0).then(|| (dir * s).length())
 }
 
@@ -120,7 +132,10 @@ pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLight
     canopy_only.render.forest_distance_m = 1.0;
     let mut bare = scene.clone();
     bare.forest.clear();
-    let camera = CameraPose { position: DVec3::new(SIDE_M / 2.0, 3_000.0, GROUND_M + ALTITUDE_M), heading_deg: 0.0, pitch_deg: PITCH_DEG, roll_deg: 0.0 };
+    let camera = CameraPose { position: DVec3::new(SIDE_M / 2.0, CAMERA_Y_M, GROUND_M + ALTITUDE_M), heading_deg: 0.0, pitch_deg: PITCH_DEG, roll_deg: 0.0 };
+    // The ground's rise a metre northward, read back from the stand's plane.
+    let under = |y: f64| stand.terrain.heightmap.height_at(DVec2::new(SIDE_M / 2.0, y));
+    let rise = (under(CAMERA_Y_M + 1_000.0) - under(CAMERA_Y_M)) / 1_000.0;
     let input = FrameInput { camera, fov_y_deg: FOV_Y_DEG, sim_time_s: 0.0, sun };
     let full = render(ctx, &scene, lightfields, &input, size);
     let canopy = render(ctx, &canopy_only, lightfields, &input, size);
@@ -130,7 +145,7 @@ pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLight
     let mut sums = vec![[0.0f64; 6]; count];
     for y in 0..size.1 {
         for x in 0..size.0 {
-            let Some(d) = ground_distance(&camera, size, x, y) else { continue };
+            let Some(d) = ground_distance(&camera, size, x, y, rise) else { continue };
             let Some(r) = sums.get_mut((d / ring_m) as usize) else { continue };
             let i = (y * size.0 + x) as usize;
             r[0] += 1.0;
