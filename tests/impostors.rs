@@ -478,6 +478,10 @@ fn a_two_material_tree_renders_its_bark_and_leaves_in_their_own_colours() {
 /// filtering (nearest against bilinear), the bake's 8-bit colour and how each rasteriser
 /// rounds a triangle's edge. Measured: silhouette areas within 0.03 % (oak) and 0.01 %
 /// (two-material tree), albedo within 0.0002 and δ within 0.0003; held to 0.2 %, 0.001, 0.001.
+/// In the 41 views of a mesh of a million triangles or more, each zenith bin's area lies
+/// within 3.0 % (oak) and 13.8 % (the two cards' tree, whose area changes sharply with the
+/// zenith) of the largest bin, the fitted quadratic within 3.0 and 4.1 %, albedo within 0.0022
+/// and δ within 0.0073; held to 17 %, 5 %, 0.003 and 0.01.
 #[test]
 fn far_field_statistics_from_the_mesh_match_the_bakes() {
     use sylva::lightfield::far_field::FarField;
@@ -491,6 +495,16 @@ fn far_field_statistics_from_the_mesh_match_the_bakes() {
         let occlusion = (meshed.occlusion - baked.occlusion).abs();
         eprintln!("{name}: areas within {:.2} %, albedo {albedo:.4}, δ {occlusion:.4}\n  baked {baked:?}\n  meshed {meshed:?}", 100.0 * area);
         assert_eq!(meshed.radius, baked.radius, "{name}");
+        // The 41 views a mesh of a million triangles or more gets (`statistics_layout`): each
+        // bin's area against the largest, the fit's coefficients, albedo and δ.
+        let coarse = FarField::from_mesh(&f.scene.species[0].model, ViewLayout { n: 4 }, BAKE.resolution);
+        let largest = baked.area_by_zenith.iter().fold(0.0f32, |m, &a| m.max(a));
+        let coarse_area = baked.area_by_zenith.iter().zip(coarse.area_by_zenith).map(|(b, m)| (m - b).abs() / largest).fold(0.0f32, f32::max);
+        let coarse_fit = baked.area_fit().iter().zip(coarse.area_fit()).map(|(b, m)| (m - b).abs() / largest).fold(0.0f32, f32::max);
+        let coarse_albedo = baked.albedo.iter().zip(coarse.albedo).map(|(b, m)| (m - b).abs()).fold(0.0f32, f32::max);
+        let coarse_occlusion = (coarse.occlusion - baked.occlusion).abs();
+        eprintln!("{name}, 41 views: areas within {:.2} % of the largest, fit {:.2} %, albedo {coarse_albedo:.4}, δ {coarse_occlusion:.4}", 100.0 * coarse_area, 100.0 * coarse_fit);
+        assert!(coarse_area < 0.17 && coarse_fit < 0.05 && coarse_albedo < 0.003 && coarse_occlusion < 0.01, "{name}, 41 views: {coarse:?}");
         assert!(area < 0.002 && albedo < 0.001 && occlusion < 0.001, "{name}: areas {area}, albedo {albedo}, δ {occlusion}\n  baked {baked:?}\n  meshed {meshed:?}");
     }
 }

@@ -8,9 +8,28 @@
 //! with the largest p·back, and a texel covered where its centre lies on a triangle whose
 //! texture is not cut out there (alpha under 0.5, as `model_albedo`).
 
-use super::views::ViewBasis;
+use super::views::{ViewBasis, ViewLayout};
 use crate::forest::model::{Bounds, TreeModel, TreeVertex};
 use glam::{Vec2, Vec3};
+
+/// Most triangle-views the far-field statistics rasterise for one species: about 8 s at 128²
+/// on this 2-core machine (the demo's spruce, 25,000 triangles in 181 views, takes 0.74 s).
+/// Unlike a bake the statistics are not cached, so a flight drawn as meshes pays them at
+/// every start.
+pub const MAX_TRIANGLE_VIEWS: u64 = 50_000_000;
+
+/// The views to rasterise a mesh of `triangles` in: `layout`'s own, or, for a mesh too large
+/// for [`MAX_TRIANGLE_VIEWS`] of them, the finest coarser lattice within it, down to N = 4 (41
+/// views, zenith angles 22.5° apart: `tests/impostors.rs` measures what that costs the
+/// statistics). The largest species a scenario may hold, 4 M triangles, takes 164 M
+/// triangle-views: about half a minute at the spruce's rate (6 M a second on 2 cores).
+pub fn statistics_layout(layout: ViewLayout, triangles: u64) -> ViewLayout {
+    let mut n = layout.n;
+    while n > 4 && u64::from(ViewLayout { n }.count()) * triangles > MAX_TRIANGLE_VIEWS {
+        n -= 1;
+    }
+    ViewLayout { n }
+}
 
 /// What one view shows, summed over its texels.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -135,6 +154,21 @@ impl MeshRaster {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn large_meshes_are_rasterised_in_fewer_views() {
+        let paper = ViewLayout::PAPER;
+        // The demo's spruce keeps all 181 views.
+        assert_eq!(statistics_layout(paper, 24_992), paper);
+        // 1 M triangles: the finest lattice within the budget (N = 4, 41 views).
+        let million = statistics_layout(paper, 1_000_000);
+        assert_eq!(million.n, 4);
+        assert!(u64::from(million.count()) * 1_000_000 <= MAX_TRIANGLE_VIEWS && u64::from(ViewLayout { n: 5 }.count()) * 1_000_000 > MAX_TRIANGLE_VIEWS);
+        // The largest species a scenario may hold (4 M triangles) stops at 41 views.
+        assert_eq!(statistics_layout(paper, 4_000_000).count(), 41);
+        // A coarse layout stays as it is.
+        assert_eq!(statistics_layout(ViewLayout { n: 2 }, 4_000_000).n, 2);
+    }
     use crate::lightfield::views::view_basis;
     use glam::DVec3;
 

@@ -261,8 +261,9 @@ impl ForestPass {
                 Some(bake) => Some(FarField::from_bake(bake)),
                 None => meshes.then(|| {
                     let (start, resolution) = (std::time::Instant::now(), scene.bake.resolution.min(MESH_STATISTICS_RESOLUTION));
-                    let field = FarField::from_mesh(&s.model, scene.bake.layout, resolution);
-                    tracing::info!("{}: far-field statistics from its mesh's {} views at {resolution}² in {:.2} s", s.name, scene.bake.layout.count(), start.elapsed().as_secs_f64());
+                    let layout = crate::lightfield::mesh_views::statistics_layout(scene.bake.layout, s.model.triangle_count() as u64);
+                    let field = FarField::from_mesh(&s.model, layout, resolution);
+                    tracing::info!("{}: far-field statistics from its mesh's {} views at {resolution}² in {:.2} s", s.name, layout.count(), start.elapsed().as_secs_f64());
                     field
                 }),
             },
