@@ -167,6 +167,8 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             println!("wrote report.json, report.md and error_vs_time.svg to {}", out_dir.display());
         }
         Command::Report { kind: ReportKind::AgainstGeometry { scenario, out, frames, size, trees, cache, adapter } } => {
+            // The report compares impostors against meshes lit alike, so it cooks the light
+            // fields whatever mode it measures: an impostor mode stands for that here.
             let (scene, ctx, lightfields, out_dir, _) =
                 open_flight(&scenario, adapter.as_deref(), cache, Some(TreeMode::Hybrid), |s| Ok(out.unwrap_or_else(|| Path::new("out").join(&s.name).join("against-geometry"))))?;
             if !scene.draws_trees() {

@@ -14,7 +14,7 @@
 //! the same trees.
 
 use super::mesh_views::{MeshRaster, ViewSums};
-use super::{LightFieldBake, ViewLayout};
+use super::{BakeSettings, LightFieldBake, ViewLayout};
 use crate::forest::model::TreeModel;
 use half::f16;
 
@@ -81,6 +81,19 @@ impl FarField {
         });
         views.sort_by_key(|&(v, _)| v);
         Self::from_views(views.into_iter().map(|(v, sums)| (layout.direction(v), sums)), bounds.radius)
+    }
+
+    /// The statistics of species `name`'s `model` with no light field baked, in place of those
+    /// of a bake with `settings`: `from_mesh` in the bake's views at its resolution, within the
+    /// raster's bounds (at most `mesh_views::MAX_RESOLUTION` texels a side, and a coarser
+    /// lattice for a mesh too large for all the views: `mesh_views::statistics_layout`).
+    pub fn in_place_of_bake(name: &str, model: &TreeModel, settings: BakeSettings) -> Self {
+        let start = std::time::Instant::now();
+        let resolution = settings.resolution.min(super::mesh_views::MAX_RESOLUTION);
+        let layout = super::mesh_views::statistics_layout(settings.layout, model.triangle_count() as u64);
+        let field = Self::from_mesh(model, layout, resolution);
+        tracing::info!("{name}: far-field statistics from its mesh's {} views at {resolution}² in {:.2} s", layout.count(), start.elapsed().as_secs_f64());
+        field
     }
 
     /// The statistics of views in a sphere of `radius` (model units), each given by its

@@ -12,6 +12,11 @@ use super::views::{ViewBasis, ViewLayout};
 use crate::forest::model::{Bounds, TreeModel, TreeVertex};
 use glam::{Vec2, Vec3};
 
+/// Most texels a side of the views rasterised (the bake's own resolution where lower): the
+/// statistics are sums over a view, which a coarser raster estimates as well, and the CPU pays
+/// for every texel of every view.
+pub const MAX_RESOLUTION: u32 = 128;
+
 /// Most triangle-views the far-field statistics rasterise for one species: about 8 s at 128²
 /// on this 2-core machine (the demo's spruce, 25,000 triangles in 181 views, takes 0.74 s).
 /// Unlike a bake the statistics are not cached, so a flight drawn as meshes pays them at

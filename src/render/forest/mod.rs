@@ -50,11 +50,6 @@ enum Role {
     Mid = 3,
 }
 
-/// Texels a side of the views `FarField::from_mesh` rasterises (at most; the bake's own
-/// resolution where lower): the statistics are sums over a view, which a coarser raster
-/// estimates as well, and the CPU pays for every texel of 181 views.
-const MESH_STATISTICS_RESOLUTION: u32 = 128;
-
 struct SpeciesGpu {
     model: ModelBuffers,
     /// The model's bounding sphere (computed once: it walks every vertex).
@@ -259,13 +254,7 @@ impl ForestPass {
             blank: (lightfield.is_none() && meshes).then(|| LightFieldTextures::new(device, queue, &self.lightfield_layout, &LightFieldBake::blank())),
             far_field: match lightfield {
                 Some(bake) => Some(FarField::from_bake(bake)),
-                None => meshes.then(|| {
-                    let (start, resolution) = (std::time::Instant::now(), scene.bake.resolution.min(MESH_STATISTICS_RESOLUTION));
-                    let layout = crate::lightfield::mesh_views::statistics_layout(scene.bake.layout, s.model.triangle_count() as u64);
-                    let field = FarField::from_mesh(&s.model, layout, resolution);
-                    tracing::info!("{}: far-field statistics from its mesh's {} views at {resolution}² in {:.2} s", s.name, layout.count(), start.elapsed().as_secs_f64());
-                    field
-                }),
+                None => meshes.then(|| FarField::in_place_of_bake(&s.name, &s.model, scene.bake)),
             },
             uniforms,
             uniform_group,
