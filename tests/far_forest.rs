@@ -32,3 +32,28 @@ fn front_lit_the_canopy_layer_continues_the_impostors_without_a_step() {
         assert!((ratio - 1.0).abs() <= 0.03, "ring at {:.0} m: the scene reads {ratio:.3} times the canopy layer alone", r.from_m);
     }
 }
+
+#[test]
+fn in_level_flight_the_band_where_trees_hand_over_to_the_canopy_holds_its_mean() {
+    let ctx = sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)");
+    let dense = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/dense.ron");
+    // Impostors to 1.5 km: the band, 1.2 to 1.5 km away, fills the lowest rows of the picture.
+    let stand = handover::flat_stand(&Scene::build(&sylva::scenario::load_file(&dense).unwrap()).unwrap(), 300.0, 1_500.0);
+    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
+    let lightfields: Vec<LightFieldBake> = stand.species.iter().map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, stand.bake, Some(&cache)).0).collect();
+    // Issue 11's temporal criterion: 10 s of level flight at 60 fps (here 100 m/s), the band's
+    // mean within 1 % from one frame to the next. A camera standing still gives the same mean
+    // in every frame to the last digit, so what changes is the trees' sampling as they move
+    // across the pixels (a tree is a pixel or two wide here) and the fade's dither, fixed to
+    // the screen, over them. Measured: front-lit steps of 0.15 % on average, 0.54 % at most;
+    // back-lit 0.03 % and 0.22 %. At 320 × 180 (a quarter of the pixels) the front-lit
+    // steps reach 1.4 %, as a mean over fewer pixels of aliased trees varies more.
+    for (name, azimuth_deg) in [("front-lit", 180.0), ("back-lit", 0.0)] {
+        let means = handover::band_means_in_flight(&ctx, &stand, &lightfields, SunPosition { azimuth_deg, elevation_deg: 45.0 }, (640, 360), 601, 1.0 / 60.0, 100.0);
+        let steps: Vec<f64> = means.windows(2).map(|m| (m[1] / m[0] - 1.0).abs()).collect();
+        let largest = steps.iter().cloned().fold(0.0, f64::max);
+        let mean_step = steps.iter().sum::<f64>() / steps.len() as f64;
+        eprintln!("{name}: band mean {:.5} … {:.5}, steps {:.3} % on average, {:.3} % at most", means.iter().cloned().fold(f64::MAX, f64::min), means.iter().cloned().fold(0.0, f64::max), 100.0 * mean_step, 100.0 * largest);
+        assert!(largest <= 0.01, "{name}: the band's mean changed by {:.2} % from one frame to the next", 100.0 * largest);
+    }
+}

@@ -96,15 +96,18 @@ fn render(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightField
         ctx.queue.submit([encoder.finish()]);
         let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     }
+    Picture { luminance: luminance(&target.read_image(&ctx.device), scene), depth: target.read_depth(&ctx.device) }
+}
+
+/// Each pixel's linear luminance before tone mapping, `scene`'s exposure undone.
+fn luminance(img: &image::RgbaImage, scene: &Scene) -> Vec<f64> {
     let exposure = f64::from(crate::lighting::BASE_EXPOSURE) * scene.render.exposure;
     let decode = |v: u8| {
         let c = f64::from(v) / 255.0;
         let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
         -(1.0 - linear.min(0.999)).ln() / exposure
     };
-    let img = target.read_image(&ctx.device);
-    let luminance = img.pixels().map(|p| 0.2126 * decode(p[0]) + 0.7152 * decode(p[1]) + 0.0722 * decode(p[2])).collect();
-    Picture { luminance, depth: target.read_depth(&ctx.device) }
+    img.pixels().map(|p| 0.2126 * decode(p[0]) + 0.7152 * decode(p[1]) + 0.0722 * decode(p[2])).collect()
 }
 
 /// Distance from the camera to where pixel (x, y)'s ray meets the ground, a plane rising
@@ -121,6 +124,11 @@ fn ground_distance(camera: &CameraPose, size: (u32, u32), x: u32, y: u32, rise: 
     (s > 0.0).then(|| (dir * s).length())
 }
 
+/// The set-up's camera, `north_m` metres north of where it starts, looking north.
+fn camera_at(north_m: f64) -> CameraPose {
+    CameraPose { position: DVec3::new(SIDE_M / 2.0, CAMERA_Y_M + north_m, GROUND_M + ALTITUDE_M), heading_deg: 0.0, pitch_deg: PITCH_DEG, roll_deg: 0.0 }
+}
+
 /// The rings of `ring_m` from the eye up to `until_m` of `stand` (from `flat_stand`) at
 /// `size`, under `sun` (the camera looks north: an azimuth of 180° lights the stand from
 /// behind it, 0° from ahead). Each of the three pictures builds its own renderer, so that the
@@ -132,7 +140,7 @@ pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLight
     canopy_only.render.forest_distance_m = 1.0;
     let mut bare = scene.clone();
     bare.forest.clear();
-    let camera = CameraPose { position: DVec3::new(SIDE_M / 2.0, CAMERA_Y_M, GROUND_M + ALTITUDE_M), heading_deg: 0.0, pitch_deg: PITCH_DEG, roll_deg: 0.0 };
+    let camera = camera_at(0.0);
     // The ground's rise a metre northward, read back from the stand's plane.
     let under = |y: f64| stand.terrain.heightmap.height_at(DVec2::new(SIDE_M / 2.0, y));
     let rise = (under(CAMERA_Y_M + 1_000.0) - under(CAMERA_Y_M)) / 1_000.0;
@@ -173,6 +181,39 @@ pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLight
                 tree: if r[3] > 0.0 { r[4] / r[3] } else { f64::NAN },
                 floor: if floor > 0.0 { r[5] / floor } else { f64::NAN },
             }
+        })
+        .collect()
+}
+
+/// Level flight over `stand` (from `flat_stand`): the camera flies north at `speed_m_s` for
+/// `frames` frames `dt_s` apart, one renderer drawing them in sequence (its forest streamed,
+/// its shadow maps refreshed, as a flight draws them), under `sun`. Per frame, the mean
+/// linear luminance of the pixels whose ground lies in the band where the trees fade out and
+/// the canopy layer fades in (0.8 R to R of the stand's `forest_distance_m`).
+pub fn band_means_in_flight(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), sun: SunPosition, size: (u32, u32), frames: u32, dt_s: f64, speed_m_s: f64) -> Vec<f64> {
+    let mut scene = stand.clone();
+    scene.sun = SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg: sun.azimuth_deg, elevation_deg: sun.elevation_deg }]);
+    let reach = scene.render.forest_distance_m;
+    let mut renderer = Renderer::with_tree_mode(&ctx.device, &ctx.queue, &scene, lightfields, COLOR_FORMAT, scene.render.trees);
+    let target = HeadlessTarget::new(&ctx.device, size);
+    // The ground is flat: each pixel's ground distance is the same in every frame.
+    let band: Vec<bool> = (0..size.1)
+        .flat_map(|y| (0..size.0).map(move |x| (x, y)))
+        .map(|(x, y)| ground_distance(&camera_at(0.0), size, x, y, 0.0).is_some_and(|d| d >= 0.8 * reach && d < reach))
+        .collect();
+    (0..frames)
+        .map(|k| {
+            let t = f64::from(k) * dt_s;
+            let input = FrameInput { camera: camera_at(speed_m_s * t), fov_y_deg: FOV_Y_DEG, sim_time_s: t, sun };
+            renderer.stream_forest_now(&scene, &input);
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            renderer.render(&ctx.queue, &mut encoder, &scene, &input, &target.targets(), None);
+            target.copy_to_readback(&mut encoder);
+            ctx.queue.submit([encoder.finish()]);
+            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            let lum = luminance(&target.read_image(&ctx.device), &scene);
+            let (sum, n) = lum.iter().zip(&band).filter(|(_, b)| **b).fold((0.0, 0usize), |(s, n), (l, _)| (s + l, n + 1));
+            sum / n.max(1) as f64
         })
         .collect()
 }
