@@ -114,7 +114,8 @@ fn light_path(p: vec3<f32>, w: ViewWeights, lod: f32) -> f32 {
 fn view_light_path(p: vec3<f32>, v: u32, lod: f32) -> vec2<f32> {
     let uv = view_uv(v, p);
     let colour = textureSampleLevel(lf_colour, lf_sampler, uv, i32(v), lod);
-    let depth = textureSampleLevel(lf_data, lf_sampler, uv, i32(v), lod).x;
+    // Premultiplied by coverage, as colour (src/lightfield/textures.rs `premultiplied`).
+    let depth = textureSampleLevel(lf_data, lf_sampler, uv, i32(v), lod).x / max(colour.a, 1e-4);
     if (colour.a < 0.25) {
         return vec2<f32>(0.0);
     }

@@ -7,7 +7,7 @@
 struct ViewSample {
     // Colour premultiplied by coverage, coverage in alpha.
     colour: vec4<f32>,
-    // Stored depth, and occlusion premultiplied by coverage.
+    // Depth (over coverage: the surface's own) and occlusion premultiplied by coverage.
     data: vec2<f32>,
     // depth_i(p) - stored depth: >= 0 when p is at or behind the view's surface.
     behind: f32,
@@ -29,6 +29,10 @@ fn sample_view(view: u32, t: f32) -> ViewSample {
     var s: ViewSample;
     s.colour = textureSampleLevel(lf_colour, lf_sampler, uv, i32(view), g_lod);
     s.data = textureSampleLevel(lf_data, lf_sampler, uv, i32(view), g_lod).xy;
+    // Depth is premultiplied by coverage like colour (src/lightfield/textures.rs
+    // `premultiplied`): over the filtered coverage it is the covered texels' own, where the
+    // texel is tree at all (below the cut `behind` is set apart).
+    s.data.x = s.data.x / max(s.colour.a, 1e-4);
     let z = dot(p, f.back.xyz);
     s.behind = (0.5 - 0.5 * z) - s.data.x;
     if (s.colour.a < g_alpha_cut) {

@@ -101,13 +101,17 @@ fn linear_to_srgb(c: f32) -> u8 {
     (s * 255.0).round() as u8
 }
 
-/// Level 0 of one view as the shaders read every level: colour and δ premultiplied by the
-/// coverage a (colour as sRGB-encoded linear c·a). The bake stores both straight; the shaders
-/// blend views and filter texels premultiplied and divide by the blended coverage (`shade`,
-/// `fs_card_light`), which is right only for premultiplied texels. Straight colour at a texel
-/// of coverage a came out 1/a too bright, which at the coarse levels distant trees read made
-/// a stand seen from afar up to four times brighter than from near; straight δ filtered with
-/// the empty texels' 1 around the crowns made their sky term 1.8 times the light field's mean.
+/// Level 0 of one view as the shaders read every level: colour, depth and δ premultiplied by
+/// the coverage a (colour as sRGB-encoded linear c·a). The bake stores them straight; the
+/// shaders blend views and filter texels premultiplied and divide by the blended coverage
+/// (`shade`, `fs_card_light`, `sample_view`, `view_light_path`), which is right only for
+/// premultiplied texels. Straight colour at a texel of coverage a came out 1/a too bright,
+/// which at the coarse levels distant trees read made a stand seen from afar up to four times
+/// brighter than from near; straight δ filtered with the empty texels' 1 around the crowns
+/// made their sky term 1.8 times the light field's mean; straight depth filtered with the
+/// empty texels' 1 (the sphere's far side) moved the surface back at every silhouette, and
+/// at the coarse levels shortened the sun's path through the crown, so a distant tree read
+/// more sunlit than a near one.
 fn premultiplied(color: &[u8], data: &[u16], lut: &[f32; 256]) -> (Vec<u8>, Vec<u16>) {
     let coverage = |t: &[u8]| f32::from(t[3]) / 255.0;
     let c = color
@@ -120,14 +124,17 @@ fn premultiplied(color: &[u8], data: &[u16], lut: &[f32; 256]) -> (Vec<u8>, Vec<
     let d = color
         .chunks_exact(4)
         .zip(data.chunks_exact(2))
-        .flat_map(|(t, d)| [d[0], f16::from_f32(coverage(t) * f16::from_bits(d[1]).to_f32()).to_bits()])
+        .flat_map(|(t, d)| {
+            let times_coverage = |v: u16| f16::from_f32(coverage(t) * f16::from_bits(v).to_f32()).to_bits();
+            [times_coverage(d[0]), times_coverage(d[1])]
+        })
         .collect();
     (c, d)
 }
 
-/// The next mip level of one view (`premultiplied` colour and δ in, and out): colour, δ and
-/// coverage averaged (colour in linear light), depth averaged over covered texels only
-/// (uncovered stays at depth 1, the far side).
+/// The next mip level of one view (`premultiplied` colour, depth and δ in, and out): each
+/// averaged (colour in linear light), as filtering four texels averages them, so that depth
+/// over coverage is the covered texels' mean depth, weighed by their coverage.
 fn downsample(color: &[u8], data: &[u16], side: usize, lut: &[f32; 256]) -> (Vec<u8>, Vec<u16>) {
     let half_side = (side / 2).max(1);
     let mut c_out = Vec::with_capacity(half_side * half_side * 4);
@@ -144,16 +151,15 @@ fn downsample(color: &[u8], data: &[u16], side: usize, lut: &[f32; 256]) -> (Vec
                     acc[k] += lut[color[4 * i + k] as usize];
                 }
                 acc[3] += a;
-                depth += a * f16::from_bits(data[2 * i]).to_f32();
+                depth += f16::from_bits(data[2 * i]).to_f32();
                 occ += f16::from_bits(data[2 * i + 1]).to_f32();
             }
             for v in &acc[..3] {
                 c_out.push(linear_to_srgb(v / 4.0));
             }
             c_out.push((acc[3] / 4.0 * 255.0).round() as u8);
-            let (d, o) = if acc[3] > 0.0 { (depth / acc[3], occ / 4.0) } else { (1.0, 0.0) };
-            d_out.push(f16::from_f32(d).to_bits());
-            d_out.push(f16::from_f32(o).to_bits());
+            d_out.push(f16::from_f32(depth / 4.0).to_bits());
+            d_out.push(f16::from_f32(occ / 4.0).to_bits());
         }
     }
     (c_out, d_out)
@@ -307,15 +313,20 @@ mod tests {
         let one = f16::from_f32(1.0).to_bits();
         let data = [f16::from_f32(0.25).to_bits(), f16::from_f32(0.5).to_bits(), one, one, one, one, one, one];
         let (color, data) = premultiplied(&color, &data, &lut);
-        // δ premultiplied: the covered texel's 0.5, the empty ones' 1 counting for nothing.
+        // Depth and δ premultiplied: the covered texel's 0.25 and 0.5, the empty ones' 1
+        // counting for nothing.
+        assert_eq!(f16::from_bits(data[0]).to_f32(), 0.25);
         assert_eq!(f16::from_bits(data[1]).to_f32(), 0.5);
+        assert_eq!(f16::from_bits(data[2]).to_f32(), 0.0);
         assert_eq!(f16::from_bits(data[3]).to_f32(), 0.0);
         let (c, d) = downsample(&color, &data, 2, &lut);
         // A quarter of the red in linear light, premultiplied: what filtering four texels
         // gives, so that colour / coverage is the covered texel's own red again.
         assert_eq!(c, vec![linear_to_srgb(0.25), 0, 0, 64]);
         assert!((srgb_to_linear(c[0]) / (f32::from(c[3]) / 255.0) - 1.0).abs() < 0.02);
-        assert_eq!(f16::from_bits(d[0]).to_f32(), 0.25);
+        // Depth over coverage is the covered texel's own again, not pushed back towards the
+        // empty texels' far side.
+        assert!((f16::from_bits(d[0]).to_f32() / (f32::from(c[3]) / 255.0) - 0.25).abs() < 0.005, "{d:?}");
         // δ over coverage is the covered texel's own again.
         assert!((f16::from_bits(d[1]).to_f32() / (f32::from(c[3]) / 255.0) - 0.5).abs() < 0.01, "{d:?}");
         assert_eq!(linear_to_srgb(srgb_to_linear(200)), 200);
