@@ -158,13 +158,19 @@ fn fs_card_light(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let lod = bitcast<f32>(id.w);
     let view = i32(id.y & 0xffffu);
     let colour = textureSampleLevel(lf_colour, lf_sampler, uv, view, lod);
-    // Colour and δ premultiplied by coverage (src/lightfield/textures.rs `premultiplied`).
-    let occlusion = textureSampleLevel(lf_data, lf_sampler, uv, view, lod).y / max(colour.a, 1e-4);
+    // Colour, depth and δ premultiplied by coverage (src/lightfield/textures.rs
+    // `premultiplied`).
+    let data = textureSampleLevel(lf_data, lf_sampler, uv, view, lod).xy / max(colour.a, 1e-4);
     let albedo = colour.rgb / max(colour.a, 1e-4);
-    let local = unrotate_yaw(rel - sphere.xyz, inst.yaw) / sphere.w;
+    // The depth holds the card's plane through the centre; the pixel is lit where the card's
+    // view saw the surface, which lies off the plane along the view's axis: lit there, the
+    // sun's path to a crown's sunlit front is nil, not half the crown, and a distant stand
+    // reads as the canopy layer's crowns, lit on the side they show.
+    let local = unrotate_yaw(rel - sphere.xyz, inst.yaw) / sphere.w + surface_offset(data.x, u32(view));
     let path = view_light_path(local, id.y >> 16u, lod).x * species.sphere.w;
     let tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
-    return light_point(albedo, clamp(occlusion, 0.0, 1.0), rel, path, sphere.w, tree);
+    let surface = sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw);
+    return light_point(albedo, clamp(data.y, 0.0, 1.0), surface, path, sphere.w, tree);
 }
 
 // A billboard's shadow: where the view nearest the sun covers its silhouette card, which lies

@@ -281,7 +281,10 @@ struct Shaded {
 fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     let albedo = h.colour.rgb / max(h.colour.a, 1e-4);
     let occlusion = clamp(h.occlusion / max(h.colour.a, 1e-4), 0.0, 1.0);
-    let local = g_eye + h.t * g_ray;
+    let on_ray = g_eye + h.t * g_ray;
+    // A billboard's hit is on its plane; it is lit where its view saw the surface, a crown's
+    // front, not its middle (see `fs_card_light`). Its depth stays the plane's.
+    let local = select(on_ray, on_ray + g_surface_shift, distant);
     let rel = in.centre + rotate_yaw(local * in.radius, in.yaw);
     // The sun's path through the crown to P_v, in tree heights (local units × radius).
     let sun_views = ViewWeights(in.sun_views, in.sun_weights);
@@ -293,7 +296,7 @@ fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
     }
     var out: Shaded;
     out.colour = light_point(albedo, occlusion, rel, path, in.radius, in.tree);
-    out.clip = frame.view_proj * vec4<f32>(rel, 1.0);
+    out.clip = frame.view_proj * vec4<f32>(in.centre + rotate_yaw(on_ray * in.radius, in.yaw), 1.0);
     return out;
 }
 

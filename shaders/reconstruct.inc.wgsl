@@ -21,6 +21,9 @@ var<private> g_lod: f32;
 // Coverage above which a texel counts as tree. Mipmaps average coverage down, so a fixed 0.5
 // would erase distant trees; the cut falls with the mip level to keep their silhouettes.
 var<private> g_alpha_cut: f32;
+// A billboard's hit lies on its plane through the centre; this is how far the surface that
+// its view saw there lies off the plane, along the view's axis (local units): where it is lit.
+var<private> g_surface_shift: vec3<f32>;
 
 fn sample_view(view: u32, t: f32) -> ViewSample {
     let f = lf_views[view];
@@ -104,6 +107,13 @@ fn billboard_plane(w: ViewWeights) -> vec2<f32> {
     return vec2<f32>(f32(view), -dot(g_eye, back) / denom);
 }
 
+// Where the surface that view `view` saw at a point of its plane through the centre lies,
+// from that plane, along the view's axis, for the depth read there (over coverage): the
+// surface sits at z = 1 - 2·depth (as `sample_view`'s `surface_t`).
+fn surface_offset(depth: f32, view: u32) -> vec3<f32> {
+    return (1.0 - 2.0 * depth) * lf_views[view].back.xyz;
+}
+
 fn reconstruct_billboard(w: ViewWeights) -> Hit {
     let plane = billboard_plane(w);
     var h: Hit;
@@ -112,6 +122,7 @@ fn reconstruct_billboard(w: ViewWeights) -> Hit {
         return h;
     }
     let s = sample_view(u32(plane.x), plane.y);
+    g_surface_shift = surface_offset(s.data.x, u32(plane.x));
     h.found = s.colour.a >= g_alpha_cut;
     h.t = plane.y;
     h.colour = s.colour;

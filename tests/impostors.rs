@@ -321,7 +321,9 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     // pixel whose interpolated ray differs in its last bit may flip the coverage test). None
     // is the near mode's. How many round the other way depends on the CPU llvmpipe compiles
     // for, not on the picture: 12 of 3,885 on an AMD EPYC, 23 on an Intel Xeon (every one a
-    // single level in a single channel), so the count is bounded at 1 in 100, and what
+    // single level in a single channel) while a billboard was lit at its plane; lit at the
+    // surface its view saw, which the sun's path is then read at, 39 on the EPYC, again every
+    // one a single level in a single channel. So the count is bounded at 2 in 100, and what
     // differs by more at 1 in 1,000.
     assert!(render_with_far(&f, distance * 2.0, &input).image == hybrid.image);
     let far_only = render_with_far(&f, distance * 0.5, &input);
@@ -329,11 +331,14 @@ fn distant_trees_crossfade_to_billboards_without_popping() {
     let differing: Vec<_> =
         far_only.image.pixels().zip(billboard.image.pixels()).zip(hybrid.image.pixels()).filter(|((m, b), _)| m != b).collect();
     eprintln!("past the band: {} of {covered} covered pixels differ from the billboard mode's", differing.len());
-    assert!(differing.len() * 100 <= covered, "{} of {covered} pixels differ from the billboard mode's", differing.len());
+    assert!(differing.len() * 50 <= covered, "{} of {covered} pixels differ from the billboard mode's", differing.len());
     let off_by_one = |m: &image::Rgba<u8>, b: &image::Rgba<u8>| m[3] == b[3] && (0..3).all(|c| m[c].abs_diff(b[c]) <= 1);
     let flipped = differing.iter().filter(|((m, b), _)| !off_by_one(m, b)).count();
     assert!(flipped * 1000 <= covered, "{flipped} of {covered} pixels differ by more than a level");
-    assert!(differing.iter().all(|((m, _), h)| m != h), "a pixel past the band is the near mode's");
+    // Lit at the surface their views saw, billboards come within a level of the near mode at
+    // some pixels; where the two modes differ by more, a pixel past the band is never the
+    // near mode's.
+    assert!(differing.iter().filter(|((_, b), h)| !off_by_one(b, h)).all(|((m, _), h)| m != h), "a pixel past the band is the near mode's");
     // Halfway through the band (it spans 0.8–1.0 of the far distance) each pixel comes from one
     // of the two, about half from each: no tree appears or vanishes at once.
     let mid = render_with_far(&f, distance / 0.9, &input);
