@@ -21,7 +21,8 @@ fn front_lit_the_canopy_layer_continues_the_impostors_without_a_step() {
     // ring against the canopy layer drawn alone at the same distances. Before the light
     // field's mips were premultiplied, the impostors there read 3.6 to 4.6 times the canopy;
     // before the canopy filled what the fading impostors leave, the band dipped by 15 %.
-    // Measured now: 0.6 to 1.4 % above the canopy. (The 2 % is against a smooth fit
+    // Measured: 0.6 to 1.4 % above the canopy; with billboards lit at the surface their
+    // views saw, 0.6 to 1.8 %. (The 2 % is against a smooth fit
     // through the rings outside the band; this compares with the canopy alone, ring by ring,
     // at a quarter of the pixels.)
     let compared: Vec<_> = rings.iter().filter(|r| r.from_m >= 0.7 * reach && r.from_m < reach && r.pixels >= 200).collect();
