@@ -46,9 +46,11 @@ fn in_level_flight_the_band_where_trees_hand_over_to_the_canopy_holds_its_mean()
     // mean within 1 % from one frame to the next. A camera standing still gives the same mean
     // in every frame to the last digit, so what changes is the trees' sampling as they move
     // across the pixels (a tree is a pixel or two wide here) and the fade's dither, fixed to
-    // the screen, over them. Measured: front-lit steps of 0.15 % on average, 0.54 % at most;
-    // back-lit 0.03 % and 0.22 %. At 320 × 180 (a quarter of the pixels) the front-lit
-    // steps reach 1.4 %, as a mean over fewer pixels of aliased trees varies more.
+    // the screen, over them. Measured: front-lit steps of 0.05 % on average, 0.16 % at most;
+    // back-lit 0.06 % and 0.21 % (at 320 × 180, a quarter of the pixels: 0.45 % and 0.31 %
+    // at most). Before the billboards were lit at the surface their views saw, when they read
+    // half the canopy's luminance near the band, front-lit steps reached 0.54 % here and
+    // 1.4 % at 320 × 180.
     for (name, azimuth_deg) in [("front-lit", 180.0), ("back-lit", 0.0)] {
         let means = handover::band_means_in_flight(&ctx, &stand, &lightfields, SunPosition { azimuth_deg, elevation_deg: 45.0 }, (640, 360), 601, 1.0 / 60.0, 100.0);
         let steps: Vec<f64> = means.windows(2).map(|m| (m[1] / m[0] - 1.0).abs()).collect();
