@@ -89,14 +89,34 @@ fn render(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightField
     renderer.stream_forest_now(scene, input);
     // The shadow maps of a frame out of sequence settle over its first frames.
     for _ in 0..3 {
-        let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        renderer.render(&ctx.queue, &mut encoder, scene, input, &target.targets(), None);
-        target.copy_to_readback(&mut encoder);
-        target.copy_depth_to_readback(&mut encoder);
-        ctx.queue.submit([encoder.finish()]);
-        let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+        draw(ctx, &mut renderer, scene, input, &target);
     }
     Picture { luminance: luminance(&target.read_image(&ctx.device), scene), depth: target.read_depth(&ctx.device) }
+}
+
+/// Draws one frame of `scene` into `target` and copies its colour and depth for reading back,
+/// waiting for the GPU to finish.
+fn draw(ctx: &GpuContext, renderer: &mut Renderer, scene: &Scene, input: &FrameInput, target: &HeadlessTarget) {
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    renderer.render(&ctx.queue, &mut encoder, scene, input, &target.targets(), None);
+    target.copy_to_readback(&mut encoder);
+    target.copy_depth_to_readback(&mut encoder);
+    ctx.queue.submit([encoder.finish()]);
+    let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+}
+
+/// `stand` with `sun` fixed in the sky.
+fn under_sun(stand: &Scene, sun: SunPosition) -> Scene {
+    let mut scene = stand.clone();
+    scene.sun = SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg: sun.azimuth_deg, elevation_deg: sun.elevation_deg }]);
+    scene
+}
+
+/// The rise of `stand`'s ground (from `sloped_stand`) a metre northward, read back from its
+/// plane.
+fn ground_rise(stand: &Scene) -> f64 {
+    let under = |y: f64| stand.terrain.heightmap.height_at(DVec2::new(SIDE_M / 2.0, y));
+    (under(CAMERA_Y_M + 1_000.0) - under(CAMERA_Y_M)) / 1_000.0
 }
 
 /// Each pixel's linear luminance before tone mapping, `scene`'s exposure undone.
@@ -134,16 +154,13 @@ fn camera_at(north_m: f64) -> CameraPose {
 /// behind it, 0° from ahead). Each of the three pictures builds its own renderer, so that the
 /// canopy-only and bare scenes get the plans and coverage maps they would have alone.
 pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), sun: SunPosition, size: (u32, u32), ring_m: f64, until_m: f64) -> Vec<Ring> {
-    let mut scene = stand.clone();
-    scene.sun = SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg: sun.azimuth_deg, elevation_deg: sun.elevation_deg }]);
+    let scene = under_sun(stand, sun);
     let mut canopy_only = scene.clone();
     canopy_only.render.forest_distance_m = 1.0;
     let mut bare = scene.clone();
     bare.forest.clear();
     let camera = camera_at(0.0);
-    // The ground's rise a metre northward, read back from the stand's plane.
-    let under = |y: f64| stand.terrain.heightmap.height_at(DVec2::new(SIDE_M / 2.0, y));
-    let rise = (under(CAMERA_Y_M + 1_000.0) - under(CAMERA_Y_M)) / 1_000.0;
+    let rise = ground_rise(stand);
     let input = FrameInput { camera, fov_y_deg: FOV_Y_DEG, sim_time_s: 0.0, sun };
     let full = render(ctx, &scene, lightfields, &input, size);
     let canopy = render(ctx, &canopy_only, lightfields, &input, size);
@@ -190,9 +207,11 @@ pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLight
 /// its shadow maps refreshed, as a flight draws them), under `sun`. Per frame, the mean
 /// linear luminance of the pixels whose ground lies in the band where the trees fade out and
 /// the canopy layer fades in (0.8 R to R of the stand's `forest_distance_m`).
+#[allow(clippy::too_many_arguments)]
 pub fn band_means_in_flight(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), sun: SunPosition, size: (u32, u32), frames: u32, dt_s: f64, speed_m_s: f64) -> Vec<f64> {
-    let mut scene = stand.clone();
-    scene.sun = SunPath::Keyframes(vec![SunKeyframe { t: 0.0, azimuth_deg: sun.azimuth_deg, elevation_deg: sun.elevation_deg }]);
+    // Over a slope the ground under the camera would rise as it flies, and the band move.
+    assert!(ground_rise(stand) == 0.0, "level flight is measured over flat ground (flat_stand)");
+    let scene = under_sun(stand, sun);
     let reach = scene.render.forest_distance_m;
     let mut renderer = Renderer::with_tree_mode(&ctx.device, &ctx.queue, &scene, lightfields, COLOR_FORMAT, scene.render.trees);
     let target = HeadlessTarget::new(&ctx.device, size);
@@ -206,11 +225,7 @@ pub fn band_means_in_flight(ctx: &GpuContext, stand: &Scene, lightfields: &(impl
             let t = f64::from(k) * dt_s;
             let input = FrameInput { camera: camera_at(speed_m_s * t), fov_y_deg: FOV_Y_DEG, sim_time_s: t, sun };
             renderer.stream_forest_now(&scene, &input);
-            let mut encoder = ctx.device.create_command_encoder(&Default::default());
-            renderer.render(&ctx.queue, &mut encoder, &scene, &input, &target.targets(), None);
-            target.copy_to_readback(&mut encoder);
-            ctx.queue.submit([encoder.finish()]);
-            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            draw(ctx, &mut renderer, &scene, &input, &target);
             let lum = luminance(&target.read_image(&ctx.device), &scene);
             let (sum, n) = lum.iter().zip(&band).filter(|(_, b)| **b).fold((0.0, 0usize), |(s, n), (l, _)| (s + l, n + 1));
             sum / n.max(1) as f64
