@@ -38,8 +38,6 @@ struct Canopy {
     // 1 / h² (0: no trees) and h, the root-mean-square tree height, metres.
     inv_height2: vec4<f32>,
     height: vec4<f32>,
-    // Bounding radius in tree heights.
-    radius: vec4<f32>,
     // The crowns' mean sky visibility δ (Ao) and linear albedo (r, g, b).
     occlusion: vec4<f32>,
     albedo: array<vec4<f32>, 3>,
@@ -47,6 +45,8 @@ struct Canopy {
     fade: vec4<f32>,
     // The density a texel value of 1 stands for: texels hold √(density / scale).
     density_scale: vec4<f32>,
+    // k of the mip level log2(k · distance) the channel's billboards read.
+    level_scale: vec4<f32>,
 };
 
 // Per coverage channel, Σ h² of the scattered trees per m² of ground, box-filtered and
@@ -55,6 +55,33 @@ struct Canopy {
 @group(1) @binding(4) var canopy_density: texture_2d<f32>;
 @group(1) @binding(5) var canopy_sampler: sampler;
 @group(1) @binding(6) var<uniform> canopy: Canopy;
+// The own crown's sunlit fraction per coverage channel, as the billboards' light fields give
+// it this frame (src/render/crown_shade.rs): x by (1 − cos Δφ) / 2, Δφ the azimuth between the
+// eye and the sun, y by view zenith cosine, and the layers by the mip level a billboard reads
+// there (levels 2 to 5), each level's by log2(1 + τ_v) / 5, τ_v the stand's optical depth
+// along the view; nodes at the texel centres.
+@group(1) @binding(7) var canopy_crown_shade: texture_3d<f32>;
+const CROWN_SHADE_NODES: vec2<f32> = vec2<f32>(10.0, 10.0);
+const CROWN_SHADE_DENSITIES: f32 = 6.0;
+const CROWN_SHADE_LEVELS: f32 = 4.0;
+
+// The own crown's sunlit fraction of the channels, for the eye's direction `to_eye` (view
+// zenith cosine `mu`) under the sun `l`, at `dist` metres in a stand of view optical depth
+// `tau_v`, the channels mixed by `share`, at the level a billboard there reads, dithered
+// between the two around it per pixel as the billboards' `whole_level` is (one fetch, not
+// two: blending the two levels cost the terrain's shading 7 % more, 0.06 calibration units
+// on the demo).
+fn crown_sunlit(to_eye: vec3<f32>, l: vec3<f32>, mu: f32, dist: f32, tau_v: f32, share: vec4<f32>, pixel: vec2<f32>) -> f32 {
+    let eye_h = to_eye.xy;
+    let sun_h = l.xy;
+    let cos_azimuth = clamp(dot(eye_h, sun_h) * inverseSqrt(max(dot(eye_h, eye_h) * dot(sun_h, sun_h), 1e-12)), -1.0, 1.0);
+    let uv = (vec2<f32>(0.5 * (1.0 - cos_azimuth), mu) * (CROWN_SHADE_NODES - 1.0) + 0.5) / CROWN_SHADE_NODES;
+    let level = clamp(log2(max(dot(share, canopy.level_scale) * dist, 1e-6)) - 2.0, 0.0, CROWN_SHADE_LEVELS - 1.0);
+    let whole = min(floor(level + grid_noise(pixel - frame.pixel_origin.xy)), CROWN_SHADE_LEVELS - 1.0);
+    let density = min(log2(1.0 + tau_v) / 5.0, 1.0) * (CROWN_SHADE_DENSITIES - 1.0) + 0.5;
+    let layers = CROWN_SHADE_DENSITIES * CROWN_SHADE_LEVELS;
+    return dot(share, textureSampleLevel(canopy_crown_shade, canopy_sampler, vec3<f32>(uv, (whole * CROWN_SHADE_DENSITIES + density) / layers), 0.0));
+}
 
 struct TerrainIn {
     // Template: cell offset within the chunk (x, y) and 1 for a skirt vertex (z).
@@ -154,9 +181,9 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 //   through the gaps around it (the gap fraction at 60°, the hemisphere's mean).
 // - The crowns, lit by `forest_radiance` as the impostors are, with the species' mean albedo
 //   and δ from their light fields, the neighbours' shade and depth of `stand_statistics`, and
-//   their own crown's transmittance averaged over the visible side: the (1 + v·l) / 2 of it
-//   that faces the sun is lit directly, the rest through the crown's diameter (2r).
-fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>) -> vec3<f32> {
+//   their own crown's sunlit fraction: the mean of exp(-τ·path) over the crown the eye sees,
+//   found in the light fields as the billboards find it (src/lightfield/crown_light.rs).
+fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>, pixel: vec2<f32>) -> vec3<f32> {
     let e = textureSample(canopy_density, canopy_sampler, in.canopy_uv);
     let d = e * e * canopy.density_scale;
     let dist = length(in.rel_pos);
@@ -182,11 +209,8 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>)
     // The crowns the eye sees, the channels in proportion to their visible area.
     let share = seen / max(seen_total, 1e-12);
     let crown_albedo = vec3<f32>(dot(share, canopy.albedo[0]), dot(share, canopy.albedo[1]), dot(share, canopy.albedo[2]));
-    let radius = dot(share, canopy.radius);
     let height = dot(share, canopy.height);
-    let tau = max(frame.tree_light.x, 0.0);
-    let facing = 0.5 * (1.0 + v_dot_l);
-    let own = facing + (1.0 - facing) * exp(-tau * 2.0 * radius);
+    let own = crown_sunlit(to_eye, l, mu, dist, tau_v, share, pixel);
     let hot_spot = 1.0 - frame.tree_light.y * (1.0 - correlation);
     let spacing = inverseSqrt(max(dot(d, canopy.inv_height2), 1e-8));
     let stats = stand_statistics(tau_v, tau_l, correlation);
@@ -241,7 +265,7 @@ fn fs_shade(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let visibility = cascade_visibility(in.shadow_near, in.shadow_far);
     var radiance: vec3<f32>;
     if (CANOPY == 1u) {
-        radiance = forest_on_ground(in, n, albedo, visibility);
+        radiance = forest_on_ground(in, n, albedo, visibility, pixel.position.xy);
     } else {
         let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * visibility.x);
         let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z));

@@ -3,6 +3,7 @@
 
 pub mod bake;
 pub mod cache;
+pub mod crown_light;
 pub mod far_field;
 pub mod mesh_views;
 pub mod textures;

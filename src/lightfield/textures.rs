@@ -165,6 +165,21 @@ fn downsample(color: &[u8], data: &[u16], side: usize, lut: &[f32; 256]) -> (Vec
     (c_out, d_out)
 }
 
+/// View `view` of `bake` at every mip level the GPU holds, level 0 first, down to 1×1: each
+/// (side, `premultiplied` colour, depth and δ). The shaders read these texels, and so does
+/// what the CPU derives from them (`crown_light`).
+pub(crate) fn view_levels(bake: &LightFieldBake, view: usize, lut: &[f32; 256]) -> Vec<(usize, Vec<u8>, Vec<u16>)> {
+    let res = bake.settings.resolution as usize;
+    let texels = res * res;
+    let (color, data) = premultiplied(&bake.color[view * texels * 4..(view + 1) * texels * 4], &bake.data[view * texels * 2..(view + 1) * texels * 2], lut);
+    let mut levels = vec![(res, color, data)];
+    while let Some((side, color, data)) = levels.last().filter(|l| l.0 > 1) {
+        let (c, d) = downsample(color, data, *side, lut);
+        levels.push((side / 2, c, d));
+    }
+    levels
+}
+
 /// A light field on the GPU.
 pub struct LightFieldTextures {
     /// Group 1 of impostor.wgsl.
@@ -219,7 +234,7 @@ impl LightFieldTextures {
     /// Uploads `bake` with its mipmaps.
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, layout: &wgpu::BindGroupLayout, bake: &LightFieldBake) -> Self {
         let s: BakeSettings = bake.settings;
-        let (views, res) = (s.layout.count(), s.resolution as usize);
+        let views = s.layout.count();
         let mip_levels = s.resolution.trailing_zeros() + 1;
         let texture = |label, format| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -235,13 +250,11 @@ impl LightFieldTextures {
         };
         let (color_tex, data_tex) = (texture("light field colour", COLOR_FORMAT), texture("light field data", DATA_FORMAT));
         let lut: [f32; 256] = std::array::from_fn(|i| srgb_to_linear(i as u8));
-        let texels = res * res;
         // Per view, then per mip level: where the level can read as tree.
         let mut extents: Vec<[f32; 4]> = Vec::with_capacity(views as usize * mip_levels as usize);
         for v in 0..views as usize {
-            let (mut color, mut data) = premultiplied(&bake.color[v * texels * 4..(v + 1) * texels * 4], &bake.data[v * texels * 2..(v + 1) * texels * 2], &lut);
-            let mut side = res;
-            for level in 0..mip_levels {
+            for (level, (side, color, data)) in view_levels(bake, v, &lut).into_iter().enumerate() {
+                let level = level as u32;
                 let write = |tex: &wgpu::Texture, bytes: &[u8]| {
                     queue.write_texture(
                         wgpu::TexelCopyTextureInfo { texture: tex, mip_level: level, origin: wgpu::Origin3d { x: 0, y: 0, z: v as u32 }, aspect: wgpu::TextureAspect::All },
@@ -253,10 +266,6 @@ impl LightFieldTextures {
                 write(&color_tex, &color);
                 extents.push(silhouette_extent(&color, side));
                 write(&data_tex, bytemuck::cast_slice(&data));
-                if side > 1 {
-                    (color, data) = downsample(&color, &data, side, &lut);
-                    side /= 2;
-                }
             }
         }
         let frames: Vec<ViewFrame> = (0..views)

@@ -2,6 +2,7 @@
 //! each coverage channel's far-field statistics (`lightfield::far_field`), which the terrain
 //! shader turns into a canopy layer beyond the impostors.
 
+use super::crown_shade::{CrownFrame, CrownShade, CrownSpecies};
 use crate::forest::canopy::{channel_of, CoverageMap, CHANNELS};
 use crate::lightfield::far_field::FarField;
 use bytemuck::{Pod, Zeroable};
@@ -21,8 +22,6 @@ pub struct CanopyUniforms {
     /// 1 / h² (0: no trees), h the root-mean-square tree height, metres; and h.
     pub inv_height2: [f32; 4],
     pub height: [f32; 4],
-    /// Bounding radius in tree heights.
-    pub radius: [f32; 4],
     /// The crowns' mean sky visibility δ (Ao) and linear albedo.
     pub occlusion: [f32; 4],
     pub albedo: [[f32; 4]; 3],
@@ -30,6 +29,9 @@ pub struct CanopyUniforms {
     pub fade: [f32; 4],
     /// The density a texel value of 1 stands for (texels store √(density / scale)).
     pub density_scale: [f32; 4],
+    /// k of the mip level log2(k · distance) the channel's billboards read (`crown_shade::
+    /// level_scales`), for this frame.
+    pub level_scale: [f32; 4],
 }
 
 /// Each channel's statistics: the far fields of the species summed into it, weighted by
@@ -61,7 +63,6 @@ pub fn canopy_uniforms(map: &CoverageMap, fields: &[Option<FarField>]) -> (Canop
         let h = if trees > 0.0 { (weight / trees).sqrt() } else { 0.0 };
         u.height[c] = h as f32;
         u.inv_height2[c] = if h > 0.0 { (1.0 / (h * h)) as f32 } else { 0.0 };
-        u.radius[c] = f.radius;
         u.occlusion[c] = f.occlusion;
         for k in 0..3 {
             u.albedo[k][c] = f.albedo[k];
@@ -71,7 +72,7 @@ pub fn canopy_uniforms(map: &CoverageMap, fields: &[Option<FarField>]) -> (Canop
     (u, channel_fields)
 }
 
-/// The canopy layer's GPU resources (group 1, bindings 4–6, of the terrain pass).
+/// The canopy layer's GPU resources (group 1, bindings 4–7, of the terrain pass).
 pub struct CanopyLayer {
     pub view: wgpu::TextureView,
     pub sampler: wgpu::Sampler,
@@ -79,14 +80,18 @@ pub struct CanopyLayer {
     /// The statistics, for writing the sun and the fade each frame.
     values: CanopyUniforms,
     channel_fields: [Option<FarField>; CHANNELS],
+    /// The crowns' own shade by view and sun, for this frame.
+    pub crown: CrownShade,
     /// Whether any tree is on the map (else the terrain shader leaves the layer out).
     pub drawn: bool,
     pub texture_bytes: u64,
 }
 
 impl CanopyLayer {
-    /// Uploads `map` with its mip chain and the channels' statistics.
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, map: &CoverageMap, fields: &[Option<FarField>]) -> Self {
+    /// Uploads `map` with its mip chain and the channels' statistics; `crowns` gives each
+    /// species' sunlit tables, asked for only when the layer is drawn (their weights are the
+    /// map's).
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, map: &CoverageMap, fields: &[Option<FarField>], crowns: impl FnOnce() -> Vec<CrownSpecies>) -> Self {
         let levels = mip_chain(map);
         let scale = density_scale(map);
         let size = wgpu::Extent3d { width: map.width as u32, height: map.height as u32, depth_or_array_layers: 1 };
@@ -131,14 +136,29 @@ impl CanopyLayer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         let drawn = map.density.iter().any(|d| d.iter().any(|&v| v > 0.0)) && values.height.iter().any(|&h| h > 0.0);
-        CanopyLayer { texture_bytes: crate::gpu::texture_bytes(&texture), view: texture.create_view(&Default::default()), sampler, uniforms, values, channel_fields, drawn }
+        let species = if drawn {
+            let mut species = crowns();
+            for (k, s) in species.iter_mut().enumerate() {
+                s.weight = if fields.get(k).is_some_and(Option::is_some) { map.species_weight.get(k).copied().unwrap_or(0.0) } else { 0.0 };
+            }
+            species
+        } else {
+            Vec::new()
+        };
+        let crown = CrownShade::new(device, species, values.height);
+        CanopyLayer { texture_bytes: crate::gpu::texture_bytes(&texture) + crown.texture_bytes(), view: texture.create_view(&Default::default()), sampler, uniforms, values, channel_fields, crown, drawn }
     }
 
-    /// Sets the frame's sun (zenith cosine `sun_mu`) and where the impostors fade out (from,
+    /// Sets the frame's sun and crown light (`crown`) and where the impostors fade out (from,
     /// to, metres from the eye): the canopy fades in across the same band, so that the forest
     /// hands over instead of ending.
-    pub fn write_frame(&mut self, queue: &wgpu::Queue, sun_mu: f64, from_m: f64, to_m: f64) {
+    pub fn write_frame(&mut self, queue: &wgpu::Queue, crown: CrownFrame, from_m: f64, to_m: f64) {
+        let sun_mu = crown.sun.z;
+        if self.drawn {
+            self.crown.write_frame(queue, crown);
+        }
         let mut v = self.values;
+        v.level_scale = self.crown.level_scales(&crown);
         v.fade = [from_m as f32, to_m as f32, 0.0, 0.0];
         for (c, f) in self.channel_fields.iter().enumerate() {
             v.sun_depth[c] = f.map_or(0.0, |f| f.sun_area(sun_mu) as f32);
@@ -297,7 +317,7 @@ mod tests {
         assert_eq!([u.albedo[0][0], u.albedo[1][0], u.albedo[2][0], u.occlusion[0]], [0.05, 0.08, 0.03, 0.7]);
         assert!((u.sky_depth[0] - 0.5).abs() < 1e-6);
         // 400 m² of squared height for one tree: 20 m tall.
-        assert_eq!((u.radius[0], u.height[0], u.inv_height2[0]), (0.55, 20.0, 1.0 / 400.0));
+        assert_eq!((u.height[0], u.inv_height2[0]), (20.0, 1.0 / 400.0));
         assert_eq!((u.height[1], u.albedo[0][1]), (0.0, 0.0));
         assert!(fields[0].is_some() && fields[1].is_none());
     }

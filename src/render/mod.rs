@@ -5,6 +5,7 @@
 //! depends on arrives in a [`FrameInput`]; nothing here reads a clock or a file.
 
 mod canopy;
+mod crown_shade;
 mod forest;
 mod plan;
 mod reload;
@@ -126,7 +127,12 @@ fn forest_fade(settings: &RenderDesc, scene: &Scene) -> (f64, f64) {
 /// The canopy layer for `map`, with each species' far-field statistics as the forest pass
 /// read them from its light field (none without a forest pass: no tree is drawn, near or far).
 fn canopy_layer(device: &wgpu::Device, queue: &wgpu::Queue, map: &CoverageMap, forest: Option<&forest::ForestPass>) -> canopy::CanopyLayer {
-    canopy::CanopyLayer::new(device, queue, map, &forest.map_or_else(Vec::new, forest::ForestPass::far_fields))
+    let crowns = || {
+        forest.map_or_else(Vec::new, |f| {
+            f.crown_lights().into_iter().zip(f.species_spheres()).map(|(light, (radius, resolution))| crown_shade::CrownSpecies { light, radius, resolution, weight: 0.0 }).collect()
+        })
+    };
+    canopy::CanopyLayer::new(device, queue, map, &forest.map_or_else(Vec::new, forest::ForestPass::far_fields), crowns)
 }
 
 impl Renderer {

@@ -217,6 +217,7 @@ impl TerrainPass {
                 entry(4, texture_ty(true)),
                 entry(5, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
                 entry(6, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
+                entry(7, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: true }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false }),
             ],
         });
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -230,6 +231,7 @@ impl TerrainPass {
                 wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&canopy.view) },
                 wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::Sampler(&canopy.sampler) },
                 wgpu::BindGroupEntry { binding: 6, resource: canopy.uniforms.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::TextureView(&canopy.crown.view) },
             ],
         });
         let lods = (0..terrain.chunks.lod_count())
@@ -320,7 +322,12 @@ impl TerrainPass {
         size: (u32, u32),
         forest_fade: (f64, f64),
     ) -> TerrainStats {
-        self.canopy.write_frame(queue, input.sun.direction().z, forest_fade.0, forest_fade.1);
+        let crown = super::crown_shade::CrownFrame {
+            sun: input.sun.direction(),
+            tau: settings.tree_light.tau,
+            pixel_angle: 2.0 * (input.fov_y_deg.to_radians() * 0.5).tan() / f64::from(size.1.max(1)),
+        };
+        self.canopy.write_frame(queue, crown, forest_fade.0, forest_fade.1);
         // f64 subtraction first: the camera may be far from the origin.
         self.params_data.camera_on_grid = (input.camera.position.truncate() - self.grid_origin).as_vec2().to_array();
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&self.params_data));

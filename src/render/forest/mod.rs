@@ -12,6 +12,7 @@ pub(super) use pipelines::{planned_names, wanted_far, wanted_mid};
 use instances::{instance_layout, InstanceList};
 use super::shaders::ShaderSet;
 use crate::lightfield::bake::{model_bind_group_layout, ModelBuffers};
+use crate::lightfield::crown_light::CrownLight;
 use crate::lightfield::far_field::FarField;
 use crate::lightfield::{textures, LightFieldBake, LightFieldTextures, SpeciesLightFields};
 use crate::scenario::{ImpostorParams, TreeMode};
@@ -63,6 +64,9 @@ struct SpeciesGpu {
     /// beyond the shadow maps, and the canopy layer's. From the light field, or from the mesh's
     /// own views where the species in use has none (`FarField::from_mesh`).
     far_field: Option<FarField>,
+    /// The own crown's sunlit fraction by view and sun, from the light field (`None`: it has
+    /// none), made the first time the canopy layer asks for it.
+    crown_light: std::sync::OnceLock<Option<Arc<CrownLight>>>,
     uniforms: wgpu::Buffer,
     uniform_group: wgpu::BindGroup,
     /// All trees, or those before the first switch when the crossfade is on.
@@ -256,6 +260,7 @@ impl ForestPass {
                 Some(bake) => Some(FarField::from_bake(bake)),
                 None => meshes.then(|| FarField::in_place_of_bake(&s.name, &s.model, scene.bake)),
             },
+            crown_light: std::sync::OnceLock::new(),
             uniforms,
             uniform_group,
             near: InstanceList::new(device, count),
@@ -272,6 +277,25 @@ impl ForestPass {
     /// Each species' far-field statistics, read from its light field (`None`: it has none).
     pub fn far_fields(&self) -> Vec<Option<FarField>> {
         self.species.iter().map(|s| s.far_field).collect()
+    }
+
+    /// Each species' own-crown sunlit tables, read from its light field (`None`: it has none).
+    /// Made at the first call (about 0.4 s a species on two cores), so a scene that draws no
+    /// canopy layer never pays for them.
+    pub fn crown_lights(&self) -> Vec<Option<Arc<CrownLight>>> {
+        let made = |k: usize, bake: &LightFieldBake| {
+            let start = std::time::Instant::now();
+            let light = CrownLight::from_bake(bake);
+            tracing::info!("species {k}: own-crown sunlit tables from its light field in {:.2} s ({} KiB)", start.elapsed().as_secs_f64(), light.bytes() / 1024);
+            Arc::new(light)
+        };
+        self.species.iter().enumerate().map(|(k, s)| s.crown_light.get_or_init(|| s.lightfield.as_ref().map(|(_, bake)| made(k, bake))).clone()).collect()
+    }
+
+    /// Each species' bounding radius in tree heights and its light field's resolution (0:
+    /// none), from which the canopy layer finds the mip level its billboards read.
+    pub fn species_spheres(&self) -> Vec<(f32, u32)> {
+        self.species.iter().map(|s| (s.bounds.radius, s.lightfield.as_ref().map_or(0, |(_, b)| b.settings.resolution))).collect()
     }
 
     /// Bytes of the species' light field textures.

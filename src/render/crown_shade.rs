@@ -1,0 +1,182 @@
+//! The canopy layer's own-crown shade for this frame: each coverage channel's species'
+//! sunlit tables (`lightfield::crown_light`) read at the frame's sun and τ, mixed by the
+//! species' share of the channel, as a small 3D texture the terrain shader reads by view
+//! zenith, azimuth from the sun, the stand's optical depth along the view and the mip level a
+//! billboard would read at the pixel's distance: so that at every distance the canopy shows
+//! what the billboards there show, wherever the impostor range ends.
+
+use crate::forest::canopy::{channel_of, CHANNELS};
+use crate::lightfield::crown_light::{analytic_sunlit, density_depth, CrownLight, AZIMUTH_NODES, DENSITY_NODES, FIRST_LEVEL, LEVEL_NODES, VIEW_NODES};
+use glam::DVec3;
+use half::f16;
+use std::sync::Arc;
+
+/// What the layer needs of one species for its crowns' own shade.
+#[derive(Debug, Clone)]
+pub struct CrownSpecies {
+    /// Its sunlit tables (`None`: no light field; the analytic crown stands in).
+    pub light: Option<Arc<CrownLight>>,
+    /// Bounding radius, tree heights.
+    pub radius: f32,
+    /// Its light field's texels a side (0: none).
+    pub resolution: u32,
+    /// Its share of its channel's crowns (`CoverageMap::species_weight`; 0: none drawn).
+    pub weight: f64,
+}
+
+/// What one frame's table depends on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrownFrame {
+    /// Towards the sun.
+    pub sun: DVec3,
+    /// Extinction through a crown per tree height (`TreeLightDesc::tau`).
+    pub tau: f64,
+    /// Radians a pixel spans vertically (for the level factors only: the table does not
+    /// depend on it).
+    pub pixel_angle: f64,
+}
+
+/// The table on the GPU: AZIMUTH_NODES × VIEW_NODES × (LEVEL_NODES · DENSITY_NODES) texels,
+/// one channel per coverage channel; the layers run through the densities of level
+/// `FIRST_LEVEL`, then the next level's.
+pub struct CrownShade {
+    pub view: wgpu::TextureView,
+    texture: wgpu::Texture,
+    species: Vec<CrownSpecies>,
+    /// Each channel's root-mean-square tree height, metres (0: no trees).
+    heights: [f32; CHANNELS],
+    last: Option<CrownFrame>,
+}
+
+/// The move of the sun's zenith cosine that makes the table anew.
+const SUN_MU_STEP: f64 = 2e-4;
+
+/// Texels of the table.
+pub const TEXELS: usize = AZIMUTH_NODES * VIEW_NODES * DENSITY_NODES * LEVEL_NODES;
+/// Layers of the texture.
+const LAYERS: u32 = (DENSITY_NODES * LEVEL_NODES) as u32;
+
+impl CrownShade {
+    pub fn new(device: &wgpu::Device, species: Vec<CrownSpecies>, heights: [f32; CHANNELS]) -> Self {
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("canopy crown shade"),
+            size: wgpu::Extent3d { width: AZIMUTH_NODES as u32, height: VIEW_NODES as u32, depth_or_array_layers: LAYERS },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba16Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        CrownShade { view: texture.create_view(&Default::default()), texture, species, heights, last: None }
+    }
+
+    /// GPU memory of the table, bytes.
+    pub fn texture_bytes(&self) -> u64 {
+        crate::gpu::texture_bytes(&self.texture)
+    }
+
+    /// This frame's level factors (`level_scales`).
+    pub fn level_scales(&self, frame: &CrownFrame) -> [f32; CHANNELS] {
+        level_scales(&self.species, &self.heights, frame.pixel_angle)
+    }
+
+    /// Uploads the table for `frame` when its sun's zenith cosine or τ moved from the last
+    /// table's (the table is linear in the sun's cosine between nodes 0.11 apart: a move of
+    /// `SUN_MU_STEP` changes it by under 0.2 %); neither the sun's azimuth nor the view enters
+    /// it, so a flight in steady light makes it once.
+    pub fn write_frame(&mut self, queue: &wgpu::Queue, frame: CrownFrame) {
+        if self.last.is_some_and(|last| (last.sun.z - frame.sun.z).abs() < SUN_MU_STEP && last.tau == frame.tau) {
+            return;
+        }
+        self.last = Some(frame);
+        let table = sunlit_table(&self.species, &frame);
+        let bytes: Vec<u8> = table.iter().flat_map(|t| t.map(|v| f16::from_f32(v).to_bits().to_le_bytes())).flatten().collect();
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo { texture: &self.texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            &bytes,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(8 * AZIMUTH_NODES as u32), rows_per_image: Some(VIEW_NODES as u32) },
+            wgpu::Extent3d { width: AZIMUTH_NODES as u32, height: VIEW_NODES as u32, depth_or_array_layers: LAYERS },
+        );
+    }
+}
+
+/// Layer m·DENSITY_NODES + d (level FIRST_LEVEL + m, density node d), row k (view zenith
+/// cosine k/(VIEW_NODES − 1)), column a ((1 − cos Δφ)/2 = a/(AZIMUTH_NODES − 1)): each
+/// channel's sunlit fraction, its `species` weighed by their share (1 where a channel has
+/// none).
+pub fn sunlit_table(species: &[CrownSpecies], frame: &CrownFrame) -> Vec<[f32; CHANNELS]> {
+    let sun_mu = frame.sun.z;
+    let mut sum = vec![[0.0f64; CHANNELS]; TEXELS];
+    let mut weight = [0.0f64; CHANNELS];
+    for (k, s) in species.iter().enumerate().filter(|(_, s)| s.weight > 0.0) {
+        let c = channel_of(k);
+        weight[c] += s.weight;
+        for (i, texel) in sum.iter_mut().enumerate() {
+            let (view_mu, cos_azimuth) = ((i / AZIMUTH_NODES % VIEW_NODES) as f64 / (VIEW_NODES - 1) as f64, 1.0 - 2.0 * (i % AZIMUTH_NODES) as f64 / (AZIMUTH_NODES - 1) as f64);
+            let layer = i / (AZIMUTH_NODES * VIEW_NODES);
+            let (level, tau_v) = ((FIRST_LEVEL + layer / DENSITY_NODES) as f64, density_depth(layer % DENSITY_NODES));
+            let lit = match &s.light {
+                Some(light) => light.sunlit(view_mu, sun_mu, cos_azimuth, frame.tau, level, tau_v),
+                None => analytic_sunlit(view_mu, sun_mu.max(0.0), cos_azimuth, frame.tau, f64::from(s.radius)),
+            };
+            texel[c] += s.weight * lit;
+        }
+    }
+    sum.iter().map(|t| std::array::from_fn(|c| if weight[c] > 0.0 { (t[c] / weight[c]) as f32 } else { 1.0 })).collect()
+}
+
+/// Per channel, the factor k of the mip level log2(k · distance) a billboard of its species
+/// reads at a distance (the shaders' `mip_level`: light-field texels per pixel), `heights` the
+/// channels' tree heights, metres; its species' weighed mean (0: no light field).
+pub fn level_scales(species: &[CrownSpecies], heights: &[f32; CHANNELS], pixel_angle: f64) -> [f32; CHANNELS] {
+    let mut sum = [0.0f64; CHANNELS];
+    let mut weight = [0.0f64; CHANNELS];
+    for (k, s) in species.iter().enumerate().filter(|(_, s)| s.weight > 0.0 && s.resolution > 0) {
+        let c = channel_of(k);
+        let radius_m = f64::from(s.radius) * f64::from(heights[c]);
+        if radius_m > 0.0 {
+            sum[c] += s.weight * f64::from(s.resolution) * 0.5 * pixel_angle / radius_m;
+            weight[c] += s.weight;
+        }
+    }
+    std::array::from_fn(|c| if weight[c] > 0.0 { (sum[c] / weight[c]) as f32 } else { 0.0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(sun: DVec3) -> CrownFrame {
+        CrownFrame { sun, tau: 10.0, pixel_angle: 0.002 }
+    }
+
+    #[test]
+    fn channels_mix_their_species_by_share_and_an_empty_channel_is_lit() {
+        let analytic = |radius, weight| CrownSpecies { light: None, radius, resolution: 0, weight };
+        // Species 3 and 4 share channel 3 (`channel_of`); 0 to 2 are drawn nowhere.
+        let species = [analytic(0.5, 0.0), analytic(0.5, 0.0), analytic(0.5, 0.0), analytic(0.5, 3.0), analytic(0.3, 1.0)];
+        let sun = DVec3::new(0.6, 0.0, 0.8);
+        let table = sunlit_table(&species, &frame(sun));
+        assert_eq!(table.len(), TEXELS);
+        for (i, t) in table.iter().enumerate() {
+            let (view_mu, cos_azimuth) = ((i / AZIMUTH_NODES % VIEW_NODES) as f64 / 9.0, 1.0 - 2.0 * (i % AZIMUTH_NODES) as f64 / 9.0);
+            let lit = |radius| analytic_sunlit(view_mu, 0.8, cos_azimuth, 10.0, radius);
+            let expected = (3.0 * lit(0.5) + lit(0.3)) / 4.0;
+            assert!((f64::from(t[3]) - expected).abs() < 1e-6, "texel {i}: {} against {expected}", t[3]);
+            assert_eq!(&t[..3], &[1.0, 1.0, 1.0]);
+        }
+        // Looking down the sun's own direction: all lit; straight against it, through the crown.
+        let down_sun = (VIEW_NODES - 2) * AZIMUTH_NODES;
+        assert!(table[down_sun][3] > table[down_sun + AZIMUTH_NODES - 1][3]);
+    }
+
+    #[test]
+    fn the_level_factor_gives_the_level_billboards_read() {
+        let s = |weight| CrownSpecies { light: None, radius: 0.5, resolution: 128, weight };
+        // 64 texels a radius of 10 m, a pixel 2.4 m wide at 1.2 km: 15.4 texels a pixel.
+        let k = level_scales(&[s(1.0), s(0.0)], &[20.0, 15.0, 0.0, 0.0], 0.002);
+        assert!((f64::from(k[0]) * 1200.0 - 64.0 * 2.4 / 10.0).abs() < 1e-4, "{k:?}");
+        assert_eq!(&k[1..], &[0.0, 0.0, 0.0], "a channel with no trees drawn has none");
+    }
+}
