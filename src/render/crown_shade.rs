@@ -6,7 +6,7 @@
 //! what the billboards there show, wherever the impostor range ends.
 
 use crate::forest::canopy::{channel_of, CHANNELS};
-use crate::lightfield::crown_light::{analytic_sunlit, density_depth, CrownLight, AZIMUTH_NODES, DENSITY_NODES, FIRST_LEVEL, LEVEL_NODES, VIEW_NODES};
+use crate::lightfield::crown_light::{analytic_sunlit, density_depth, CrownLight, AZIMUTH_NODES, DENSITY_NODES, FIRST_LEVEL, LEVEL_NODES, SUN_NODES, VIEW_NODES};
 use glam::DVec3;
 use half::f16;
 use std::sync::Arc;
@@ -46,6 +46,11 @@ pub struct CrownShade {
     /// Each channel's root-mean-square tree height, metres (0: no trees).
     heights: [f32; CHANNELS],
     last: Option<CrownFrame>,
+    /// For the τ of the last frame, the table at each of the sun's zenith nodes: the sun
+    /// moves every frame of a flight (the demo's 20 minutes in 20 s), and between nodes the
+    /// table is linear in its cosine, so a frame only mixes two (evaluating the histograms
+    /// afresh took 4 ms of CPU every fourth frame of the demo).
+    by_sun: Option<(f64, Vec<Vec<[f32; CHANNELS]>>)>,
 }
 
 /// The move of the sun's zenith cosine that makes the table anew.
@@ -68,7 +73,7 @@ impl CrownShade {
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
-        CrownShade { view: texture.create_view(&Default::default()), texture, species, heights, last: None }
+        CrownShade { view: texture.create_view(&Default::default()), texture, species, heights, last: None, by_sun: None }
     }
 
     /// GPU memory of the table, bytes.
@@ -84,13 +89,20 @@ impl CrownShade {
     /// Uploads the table for `frame` when its sun's zenith cosine or τ moved from the last
     /// table's (the table is linear in the sun's cosine between nodes 0.11 apart: a move of
     /// `SUN_MU_STEP` changes it by under 0.2 %); neither the sun's azimuth nor the view enters
-    /// it, so a flight in steady light makes it once.
+    /// it. A new τ evaluates the histograms at every sun node (a few milliseconds).
     pub fn write_frame(&mut self, queue: &wgpu::Queue, frame: CrownFrame) {
         if self.last.is_some_and(|last| (last.sun.z - frame.sun.z).abs() < SUN_MU_STEP && last.tau == frame.tau) {
             return;
         }
         self.last = Some(frame);
-        let table = sunlit_table(&self.species, &frame);
+        if self.by_sun.as_ref().is_none_or(|(tau, _)| *tau != frame.tau) {
+            let at_node = |k: usize| sunlit_table(&self.species, &CrownFrame { sun: DVec3::new((1.0 - node_mu(k).powi(2)).sqrt(), 0.0, node_mu(k)), ..frame });
+            self.by_sun = Some((frame.tau, (0..SUN_NODES).map(at_node).collect()));
+        }
+        let table = match &self.by_sun {
+            Some((_, nodes)) => between_sun_nodes(nodes, frame.sun.z),
+            None => unreachable!("made above"),
+        };
         let bytes: Vec<u8> = table.iter().flat_map(|t| t.map(|v| f16::from_f32(v).to_bits().to_le_bytes())).flatten().collect();
         queue.write_texture(
             wgpu::TexelCopyTextureInfo { texture: &self.texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
@@ -124,6 +136,20 @@ pub fn sunlit_table(species: &[CrownSpecies], frame: &CrownFrame) -> Vec<[f32; C
         }
     }
     sum.iter().map(|t| std::array::from_fn(|c| if weight[c] > 0.0 { (t[c] / weight[c]) as f32 } else { 1.0 })).collect()
+}
+
+/// Sun node k's zenith cosine (`crown_light::SUN_NODES`).
+fn node_mu(k: usize) -> f64 {
+    k as f64 / (SUN_NODES - 1) as f64
+}
+
+/// The table for a sun of zenith cosine `sun_mu` (clamped to [0, 1]) from the tables at the
+/// sun nodes, linear between the two around it as `CrownLight::sunlit` is.
+pub fn between_sun_nodes(nodes: &[Vec<[f32; CHANNELS]>], sun_mu: f64) -> Vec<[f32; CHANNELS]> {
+    let t = sun_mu.clamp(0.0, 1.0) * (SUN_NODES - 1) as f64;
+    let k = (t.floor() as usize).min(SUN_NODES - 2);
+    let f = (t - k as f64) as f32;
+    nodes[k].iter().zip(&nodes[k + 1]).map(|(a, b)| std::array::from_fn(|c| a[c] + f * (b[c] - a[c]))).collect()
 }
 
 /// Per channel, the factor k of the mip level log2(k · distance) a billboard of its species
@@ -169,6 +195,15 @@ mod tests {
         // Looking down the sun's own direction: all lit; straight against it, through the crown.
         let down_sun = (VIEW_NODES - 2) * AZIMUTH_NODES;
         assert!(table[down_sun][3] > table[down_sun + AZIMUTH_NODES - 1][3]);
+    }
+
+    #[test]
+    fn a_sun_between_nodes_mixes_the_two_around_it() {
+        let nodes: Vec<Vec<[f32; CHANNELS]>> = (0..SUN_NODES).map(|k| vec![[k as f32, 1.0, 2.0, 3.0 * k as f32]; 2]).collect();
+        let mid = between_sun_nodes(&nodes, (2.25) / (SUN_NODES - 1) as f64);
+        assert!(mid.iter().all(|t| (t[0] - 2.25).abs() < 1e-5 && t[1] == 1.0 && (t[3] - 6.75).abs() < 1e-5), "{mid:?}");
+        assert_eq!(between_sun_nodes(&nodes, 1.0)[0][0], (SUN_NODES - 1) as f32);
+        assert_eq!(between_sun_nodes(&nodes, -0.3)[0][0], 0.0, "a sun under the horizon takes the horizon's");
     }
 
     #[test]
