@@ -107,7 +107,9 @@ fn preview(dir: &Path) -> Vec<u8> {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sylva-watch-{name}-{}", std::process::id()));
+    // Under cargo's own scratch folder, as the other tests' outputs: the system's temporary
+    // folder kept one set of these per test run.
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("watch-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
