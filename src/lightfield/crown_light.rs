@@ -8,9 +8,10 @@
 //! sun first meets the tree (`view_light_path`: none where that view's coverage is under
 //! 0.25). Its sun term is albedo · exp(−τ·path). Here the same texels of the same views, at
 //! the mip levels distant trees read, give for each pair of eye and sun directions the
-//! distribution of path lengths over the texels a billboard shows (coverage at or over its
-//! cut), each weighed by its albedo's luminance: the canopy's mean albedo times the
-//! histogram's mean of exp(−τ·path) is then the billboards' mean sun term. Histograms, not the mean itself, so
+//! distribution of path lengths over the points a billboard shows (coverage at or over its
+//! cut), each weighed by its albedo's luminance and by the chance that the neighbours leave it
+//! in view (`DENSITY_NODES`): the canopy's mean albedo times the histogram's mean of
+//! exp(−τ·path) is then the billboards' mean sun term. Histograms, not the mean itself, so
 //! that τ, which a scenario author changes while sylva runs, needs no new table.
 //!
 //! Trees stand at every yaw, so a direction pair is given by the view's and the sun's zenith

@@ -62,6 +62,8 @@ pub const TEXELS: usize = AZIMUTH_NODES * VIEW_NODES * DENSITY_NODES * LEVEL_NOD
 const LAYERS: u32 = (DENSITY_NODES * LEVEL_NODES) as u32;
 
 impl CrownShade {
+    /// The table for `species` (each channel's trees `heights` metres tall), written at the
+    /// first frame.
     pub fn new(device: &wgpu::Device, species: Vec<CrownSpecies>, heights: [f32; CHANNELS]) -> Self {
         let texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("canopy crown shade"),
@@ -89,7 +91,7 @@ impl CrownShade {
     /// Uploads the table for `frame` when its sun's zenith cosine or τ moved from the last
     /// table's (the table is linear in the sun's cosine between nodes 0.11 apart: a move of
     /// `SUN_MU_STEP` changes it by under 0.2 %); neither the sun's azimuth nor the view enters
-    /// it. A new τ evaluates the histograms at every sun node (a few milliseconds).
+    /// it. A new τ evaluates the histograms at every sun node first.
     pub fn write_frame(&mut self, queue: &wgpu::Queue, frame: CrownFrame) {
         if self.last.is_some_and(|last| (last.sun.z - frame.sun.z).abs() < SUN_MU_STEP && last.tau == frame.tau) {
             return;
@@ -99,10 +101,8 @@ impl CrownShade {
             let at_node = |k: usize| sunlit_table(&self.species, &CrownFrame { sun: DVec3::new((1.0 - node_mu(k).powi(2)).sqrt(), 0.0, node_mu(k)), ..frame });
             self.by_sun = Some((frame.tau, (0..SUN_NODES).map(at_node).collect()));
         }
-        let table = match &self.by_sun {
-            Some((_, nodes)) => between_sun_nodes(nodes, frame.sun.z),
-            None => unreachable!("made above"),
-        };
+        let Some((_, nodes)) = &self.by_sun else { return };
+        let table = between_sun_nodes(nodes, frame.sun.z);
         let bytes: Vec<u8> = table.iter().flat_map(|t| t.map(|v| f16::from_f32(v).to_bits().to_le_bytes())).flatten().collect();
         queue.write_texture(
             wgpu::TexelCopyTextureInfo { texture: &self.texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
