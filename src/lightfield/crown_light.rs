@@ -144,7 +144,7 @@ pub fn density_coordinate(tau_v: f64) -> f64 {
 }
 
 /// Node k of n over [0, 1].
-fn node(k: usize, n: usize) -> f64 {
+pub fn node(k: usize, n: usize) -> f64 {
     k as f64 / (n - 1) as f64
 }
 
@@ -158,10 +158,7 @@ impl CrownLight {
             .map(|v| view_levels(bake, v, &lut).into_iter().skip(FIRST_LEVEL).filter(|l| l.0 >= 4).map(|(side, c, d)| Level::new(side, &c, &d, &lut)).collect())
             .collect();
         let level_count = views.first().map_or(0, Vec::len);
-        let nearest = |d: DVec3| {
-            let w = layout.weights(d);
-            w.views[(0..3).max_by(|&a, &b| w.weights[a].total_cmp(&w.weights[b])).unwrap_or(0)] as usize
-        };
+        let nearest = |d: DVec3| layout.weights(d).nearest() as usize;
         let bases: Vec<_> = (0..layout.count()).map(|v| layout.basis(v)).collect();
         // Each entry's pairs of views (eye, sun) for its yaws; many entries share pairs, which
         // are lit once per level.
@@ -261,8 +258,8 @@ impl CrownLight {
     }
 }
 
-/// The two nodes of n over [0, 1] around x, with their linear weights.
-fn corners(x: f64, n: usize) -> [(usize, f64); 2] {
+/// The two nodes of n over [0, 1] around x (clamped to [0, 1]), with their linear weights.
+pub fn corners(x: f64, n: usize) -> [(usize, f64); 2] {
     let t = x.clamp(0.0, 1.0) * (n - 1) as f64;
     let k = (t.floor() as usize).min(n - 2);
     let f = t - k as f64;

@@ -26,6 +26,20 @@ pub struct ViewWeights {
     pub weights: [f64; 3],
 }
 
+impl ViewWeights {
+    /// The view of the largest weight, the first of equals: `nearest_view` in
+    /// shaders/reconstruct.inc.wgsl, whose choice the CPU's copies of the shaders must make.
+    pub fn nearest(&self) -> u32 {
+        let mut best = 0;
+        for i in 1..3 {
+            if self.weights[i] > self.weights[best] {
+                best = i;
+            }
+        }
+        self.views[best]
+    }
+}
+
 /// A view's orthonormal camera frame: `back` points from the tree towards the camera.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewBasis {

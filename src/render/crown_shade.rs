@@ -6,7 +6,7 @@
 //! what the billboards there show, wherever the impostor range ends.
 
 use crate::forest::canopy::{channel_of, CHANNELS};
-use crate::lightfield::crown_light::{analytic_sunlit, density_depth, CrownLight, AZIMUTH_NODES, DENSITY_NODES, FIRST_LEVEL, LEVEL_NODES, SUN_NODES, VIEW_NODES};
+use crate::lightfield::crown_light::{analytic_sunlit, corners, density_depth, node, CrownLight, AZIMUTH_NODES, DENSITY_NODES, FIRST_LEVEL, LEVEL_NODES, SUN_NODES, VIEW_NODES};
 use glam::DVec3;
 use half::f16;
 use std::sync::Arc;
@@ -98,7 +98,7 @@ impl CrownShade {
         }
         self.last = Some(frame);
         if self.by_sun.as_ref().is_none_or(|(tau, _)| *tau != frame.tau) {
-            let at_node = |k: usize| sunlit_table(&self.species, &CrownFrame { sun: DVec3::new((1.0 - node_mu(k).powi(2)).sqrt(), 0.0, node_mu(k)), ..frame });
+            let at_node = |k: usize| sunlit_table(&self.species, &CrownFrame { sun: DVec3::new((1.0 - node(k, SUN_NODES).powi(2)).sqrt(), 0.0, node(k, SUN_NODES)), ..frame });
             self.by_sun = Some((frame.tau, (0..SUN_NODES).map(at_node).collect()));
         }
         let Some((_, nodes)) = &self.by_sun else { return };
@@ -125,7 +125,7 @@ pub fn sunlit_table(species: &[CrownSpecies], frame: &CrownFrame) -> Vec<[f32; C
         let c = channel_of(k);
         weight[c] += s.weight;
         for (i, texel) in sum.iter_mut().enumerate() {
-            let (view_mu, cos_azimuth) = ((i / AZIMUTH_NODES % VIEW_NODES) as f64 / (VIEW_NODES - 1) as f64, 1.0 - 2.0 * (i % AZIMUTH_NODES) as f64 / (AZIMUTH_NODES - 1) as f64);
+            let (view_mu, cos_azimuth) = (node(i / AZIMUTH_NODES % VIEW_NODES, VIEW_NODES), 1.0 - 2.0 * node(i % AZIMUTH_NODES, AZIMUTH_NODES));
             let layer = i / (AZIMUTH_NODES * VIEW_NODES);
             let (level, tau_v) = ((FIRST_LEVEL + layer / DENSITY_NODES) as f64, density_depth(layer % DENSITY_NODES));
             let lit = match &s.light {
@@ -138,18 +138,12 @@ pub fn sunlit_table(species: &[CrownSpecies], frame: &CrownFrame) -> Vec<[f32; C
     sum.iter().map(|t| std::array::from_fn(|c| if weight[c] > 0.0 { (t[c] / weight[c]) as f32 } else { 1.0 })).collect()
 }
 
-/// Sun node k's zenith cosine (`crown_light::SUN_NODES`).
-fn node_mu(k: usize) -> f64 {
-    k as f64 / (SUN_NODES - 1) as f64
-}
-
 /// The table for a sun of zenith cosine `sun_mu` (clamped to [0, 1]) from the tables at the
 /// sun nodes, linear between the two around it as `CrownLight::sunlit` is.
 pub fn between_sun_nodes(nodes: &[Vec<[f32; CHANNELS]>], sun_mu: f64) -> Vec<[f32; CHANNELS]> {
-    let t = sun_mu.clamp(0.0, 1.0) * (SUN_NODES - 1) as f64;
-    let k = (t.floor() as usize).min(SUN_NODES - 2);
-    let f = (t - k as f64) as f32;
-    nodes[k].iter().zip(&nodes[k + 1]).map(|(a, b)| std::array::from_fn(|c| a[c] + f * (b[c] - a[c]))).collect()
+    let [(k0, w0), (k1, w1)] = corners(sun_mu, SUN_NODES);
+    let (w0, w1) = (w0 as f32, w1 as f32);
+    nodes[k0].iter().zip(&nodes[k1]).map(|(a, b)| std::array::from_fn(|c| w0 * a[c] + w1 * b[c])).collect()
 }
 
 /// Per channel, the factor k of the mip level log2(k · distance) a billboard of its species
