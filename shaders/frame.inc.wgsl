@@ -89,12 +89,18 @@ fn map_visibility(rel: vec3<f32>) -> vec2<f32> {
 // `map_visibility` at a point given by where it lies in the near and the far map (the maps
 // are orthographic, so a vertex shader may find both and let them be interpolated).
 fn cascade_visibility(p_near: vec3<f32>, p_far: vec3<f32>) -> vec2<f32> {
+    return cascade_visibility_at(p_near, p_far, p_far);
+}
+
+// `cascade_visibility`, the far map read at `p_far_read` instead of `p_far` (which still
+// decides between the cascades).
+fn cascade_visibility_at(p_near: vec3<f32>, p_far: vec3<f32>, p_far_read: vec3<f32>) -> vec2<f32> {
     // Across the near cascade's edge each point takes one cascade or the other, the near one
     // with the probability of its share, by a noise fixed to the far map's texels (so it stays
     // put on the ground): one filtered lookup a pixel, where a blend would cost two.
     let near_share = select(0.0, region_share(p_near.xy, frame.shadow_near_region), frame.shadow_layers.x >= 0.0);
     let use_near = near_share > texel_noise(p_far.xy);
-    let p = select(p_far, p_near, use_near);
+    let p = select(p_far_read, p_near, use_near);
     let layer = i32(select(frame.shadow_layers.y, frame.shadow_layers.x, use_near));
     // Past the far cascade's region, shadows fade out: there the lookup counts for nothing,
     // and one tap of it is enough (see `filtered_shadow`).

@@ -38,9 +38,9 @@ struct Canopy {
     // 1 / h² (0: no trees) and h, the root-mean-square tree height, metres.
     inv_height2: vec4<f32>,
     height: vec4<f32>,
-    // The crowns' mean sky visibility δ (Ao) and linear albedo (r, g, b).
-    occlusion: vec4<f32>,
-    albedo: array<vec4<f32>, 3>,
+    // The crowns as the eye sees them at each density node, log2(1 + τ_v) / 5 = k / 5:
+    // 4k + 0, 1, 2 their linear albedo (r, g, b), 4k + 3 their sky visibility δ (Ao).
+    crowns: array<vec4<f32>, 24>,
     // x, y: distances over which the impostors fade out and the canopy fades in.
     fade: vec4<f32>,
     // The density a texel value of 1 stands for: texels hold √(density / scale).
@@ -81,6 +81,20 @@ fn crown_sunlit(to_eye: vec3<f32>, l: vec3<f32>, mu: f32, dist: f32, tau_v: f32,
     let density = min(log2(1.0 + tau_v) / 5.0, 1.0) * (CROWN_SHADE_DENSITIES - 1.0) + 0.5;
     let layers = CROWN_SHADE_DENSITIES * CROWN_SHADE_LEVELS;
     return dot(share, textureSampleLevel(canopy_crown_shade, canopy_sampler, vec3<f32>(uv, (whole * CROWN_SHADE_DENSITIES + density) / layers), 0.0));
+}
+
+// The crowns the eye sees in a stand of view optical depth `tau_v`, the channels mixed by
+// `share`: albedo (r, g, b) and sky visibility δ, linear in log2(1 + τ_v) between the
+// density nodes as the crown shade's layers are. A dense stand shows its crowns' outer
+// foliage (src/lightfield/crown_light.rs, `visible_crown`).
+fn seen_crown(tau_v: f32, share: vec4<f32>) -> vec4<f32> {
+    let x = min(log2(1.0 + tau_v) / 5.0, 1.0) * (CROWN_SHADE_DENSITIES - 1.0);
+    let k = u32(min(floor(x), CROWN_SHADE_DENSITIES - 2.0));
+    let a = 4u * k;
+    let b = a + 4u;
+    let below = vec4<f32>(dot(share, canopy.crowns[a]), dot(share, canopy.crowns[a + 1u]), dot(share, canopy.crowns[a + 2u]), dot(share, canopy.crowns[a + 3u]));
+    let above = vec4<f32>(dot(share, canopy.crowns[b]), dot(share, canopy.crowns[b + 1u]), dot(share, canopy.crowns[b + 2u]), dot(share, canopy.crowns[b + 3u]));
+    return mix(below, above, x - f32(k));
 }
 
 struct TerrainIn {
@@ -170,8 +184,8 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
     return mix(by_altitude, rock, t * t * (3.0 - 2.0 * t));
 }
 
-// The forest on the ground at `in` (albedo `albedo`, normal n, shadow maps `map` as
-// `map_visibility` gives them): L = (1 - k)·L_floor + k·L_crowns, with C = 1 - T_v the
+// The forest on the ground at `in` (albedo `albedo`, normal n), and the shadow maps'
+// visibility it read: L = (1 - k)·L_floor + k·L_crowns, with C = 1 - T_v the
 // crowns' share of the view, w the canopy's weight across the trees' fade band (0 where
 // the impostors stand, 1 beyond them) and k = w·C / (1 - (1 - w)·C) the crowns' share of what
 // the impostors leave (k = w·C beyond the band).
@@ -179,11 +193,18 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 //   maps where they hold it; beyond them, lit where the sun's ray misses the crowns (T_l),
 //   wholly in the hot spot, where the eye looks down the sun's own gaps; it sees the sky
 //   through the gaps around it (the gap fraction at 60°, the hemisphere's mean).
-// - The crowns, lit by `forest_radiance` as the impostors are, with the species' mean albedo
-//   and δ from their light fields, the neighbours' shade and depth of `stand_statistics`, and
-//   their own crown's sunlit fraction: the mean of exp(-τ·path) over the crown the eye sees,
+// - The crowns, lit by `forest_radiance` as the impostors are, with the albedo and δ of the
+//   crown points the eye sees in their light fields (`seen_crown`), the neighbours' shade
+//   and depth of `stand_statistics`, the far map's shade from outside the stand, and their
+//   own crown's sunlit fraction: the mean of exp(-τ·path) over the crown the eye sees,
 //   found in the light fields as the billboards find it (src/lightfield/crown_light.rs).
-fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>, pixel: vec2<f32>) -> vec3<f32> {
+struct ForestOnGround {
+    radiance: vec3<f32>,
+    // The shadow maps' visibility it read (`map_visibility`).
+    map: vec2<f32>,
+};
+
+fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32>) -> ForestOnGround {
     let e = textureSample(canopy_density, canopy_sampler, in.canopy_uv);
     let d = e * e * canopy.density_scale;
     let dist = length(in.rel_pos);
@@ -200,28 +221,35 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, map: vec2<f32>,
     let tau_l = dot(d, canopy.sun_depth);
     let t_v = exp(-tau_v);
     let v_dot_l = clamp(dot(to_eye, l), -1.0, 1.0);
+    // The crowns the eye sees, the channels in proportion to their visible area.
+    let share = seen / max(seen_total, 1e-12);
+    let height = dot(share, canopy.height);
+    // Beyond the near cascade the far map, which holds no scattered tree (the stand's shade
+    // on its crowns and floor is `stand_statistics`'), is read where the sun's ray from the
+    // ground leaves the stand's tops: it holds what shades the stand from outside (hills),
+    // and a grazing sun finds there no acne of the ground's own depth.
+    let tops = in.shadow_far + (frame.shadow_far_view_proj * vec4<f32>(l * (height / max(l.z, 0.05)), 0.0)).xyz;
+    let map = cascade_visibility_at(in.shadow_near, in.shadow_far, tops);
     // The hot spot's correlation, exp(-a2·γ): also forest_radiance's hot spot term.
     let correlation = exp(-frame.tree_light.z * acos(v_dot_l));
     let floor_lit = map.x * mix(mix(exp(-tau_l), 1.0, correlation), 1.0, map.y);
     let sun = frame.sun_irradiance.rgb * (max(dot(n, l), 0.0) * floor_lit);
     let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth)));
     let floor = albedo * (sun + sky) / PI;
-    // The crowns the eye sees, the channels in proportion to their visible area.
-    let share = seen / max(seen_total, 1e-12);
-    let crown_albedo = vec3<f32>(dot(share, canopy.albedo[0]), dot(share, canopy.albedo[1]), dot(share, canopy.albedo[2]));
-    let height = dot(share, canopy.height);
+    let crown = seen_crown(tau_v, share);
     let own = crown_sunlit(to_eye, l, mu, dist, tau_v, share, pixel);
     let hot_spot = 1.0 - frame.tree_light.y * (1.0 - correlation);
     let spacing = inverseSqrt(max(dot(d, canopy.inv_height2), 1e-8));
     let stats = stand_statistics(tau_v, tau_l, correlation);
-    let crowns = lit_crown(crown_albedo, dot(share, canopy.occlusion), own * hot_spot, n.z, stats.y * height, spacing, stats.x);
+    // The near cascade holds the ground's own shade under the crowns, not theirs.
+    let crowns = lit_crown(crown.rgb, crown.a, own * hot_spot, n.z, stats.y * height, spacing, stats.x * mix(map.x, 1.0, map.y));
     // The ground is seen only where no impostor stands: in the band, the impostors still cover
     // (1 - w)·C of the view (their dithered fade keeps a share 1 - w of each tree), so the
     // crowns' share of the rest is w·C / (1 - (1 - w)·C). With w·C alone, pixels a faded tree
     // left showed the floor where its neighbours' crowns would be, and a dense stand's mean
     // dipped by up to 15 % across the band.
     let c = 1.0 - t_v;
-    return mix(floor, crowns, w * c / max(1.0 - (1.0 - w) * c, 1e-4));
+    return ForestOnGround(mix(floor, crowns, w * c / max(1.0 - (1.0 - w) * c, 1e-4)), map);
 }
 
 // Water (terrain.sea_level_m), flat: a Fresnel mirror of the sky, the sun's glitter on a
@@ -262,11 +290,14 @@ fn fs_shade(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let altitude = (in.height - terrain.height_min) * terrain.height_inv_range;
     let albedo = terrain_albedo(altitude, n.z);
     // Lambert sun plus the part of the sky a tilted surface sees: lighting::shade_terrain.
-    let visibility = cascade_visibility(in.shadow_near, in.shadow_far);
+    var visibility: vec2<f32>;
     var radiance: vec3<f32>;
     if (CANOPY == 1u) {
-        radiance = forest_on_ground(in, n, albedo, visibility, pixel.position.xy);
+        let forest = forest_on_ground(in, n, albedo, pixel.position.xy);
+        radiance = forest.radiance;
+        visibility = forest.map;
     } else {
+        visibility = cascade_visibility(in.shadow_near, in.shadow_far);
         let sun = frame.sun_irradiance.rgb * (max(dot(n, frame.sun_dir.xyz), 0.0) * visibility.x);
         let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z));
         radiance = albedo * (sun + sky) / PI;

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 use sylva::lightfield::LightFieldBake;
-use sylva::report::handover;
+use sylva::report::{handover, profile};
 use sylva::sun::SunPosition;
 use sylva::Scene;
 
@@ -65,5 +65,41 @@ fn in_level_flight_the_band_where_trees_hand_over_to_the_canopy_holds_its_mean()
         let mean_step = steps.iter().sum::<f64>() / steps.len() as f64;
         eprintln!("{name}: band mean {:.5} … {:.5}, steps {:.3} % on average, {:.3} % at most", means.iter().cloned().fold(f64::MAX, f64::min), means.iter().cloned().fold(0.0, f64::max), 100.0 * mean_step, 100.0 * largest);
         assert!(largest <= 0.01, "{name}: the band's mean changed by {:.2} % from one frame to the next", 100.0 * largest);
+    }
+}
+
+#[test]
+fn across_the_band_the_radial_profile_follows_its_trend_and_the_range_does_not_change_the_forest() {
+    let ctx = sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)");
+    let dense = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/dense.ron");
+    let reach = 3_000.0;
+    let stand = handover::flat_stand(&Scene::build(&sylva::scenario::load_file(&dense).unwrap()).unwrap(), 300.0, reach);
+    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
+    let lightfields: Vec<LightFieldBake> = stand.species.iter().map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, stand.bake, Some(&cache)).0).collect();
+    // Issue 11's acceptance, 300 firs/ha, the sun 45° high, front- and back-lit. Measured at
+    // 640 × 360: the band's rings within 1.94 and 1.96 % of the fit (ΔE₀₀ at most 0.26), the
+    // step across it +1.60 and +1.50 %. Before the canopy's crowns took the albedo and δ of
+    // the crown points the eye sees (`CrownLight::visible_crown`), the blocks' mean colours
+    // differed by ΔE₀₀ 2.5 (the canopy redder: its albedo held the bark the tops hide).
+    for (name, azimuth_deg) in [("front-lit", 180.0), ("back-lit", 0.0)] {
+        let sun = SunPosition { azimuth_deg, elevation_deg: 45.0 };
+        let rings = handover::measure(&ctx, &stand, &lightfields, sun, (640, 360), 25.0, 3.0 * reach);
+        let check = profile::radial_profile(&rings, reach, handover::exposure(&stand), 20);
+        eprintln!("{name}: fit rms {:.3} %, step {:+.3} %", 100.0 * check.fit_rms, 100.0 * check.step);
+        assert!(check.band.len() >= 20, "{name}: {} rings in the band", check.band.len());
+        for b in &check.band {
+            eprintln!("{name} {:>5.0} m: ring/fit {:.4}, dE2000 {:.3}", b.from_m, b.luminance_ratio, b.delta_e);
+            assert!((b.luminance_ratio - 1.0).abs() <= 0.02 && b.delta_e <= 1.0, "{name}, ring at {:.0} m: {:.4} of the fit, dE2000 {:.3}", b.from_m, b.luminance_ratio, b.delta_e);
+        }
+        assert!(check.step.abs() <= 0.02, "{name}: a step of {:+.2} % across the band", 100.0 * check.step);
+        // Range invariance at 320 × 180 (measured: 40 of 40 blocks both ways, mean ΔE₀₀ 0.58
+        // and 0.52). At 640 × 360 the nearest rows' blocks, where a tree is 10 pixels tall and
+        // the blur over the tree spacing leaves its crown's light and shade, read a mean ΔE₀₀
+        // over 1 although their mean colours agree (88 and 94 % of the blocks within 1).
+        let blocks = handover::range_invariance(&ctx, &stand, &lightfields, sun, (320, 180), reach / 2.5, reach);
+        let within = blocks.iter().filter(|b| b.delta_e <= 1.0).count();
+        eprintln!("{name}: {within} of {} blocks within dE2000 1", blocks.len());
+        assert!(blocks.len() >= 30, "{name}: {} blocks", blocks.len());
+        assert!(within as f64 >= 0.95 * blocks.len() as f64, "{name}: {within} of {} blocks within dE2000 1", blocks.len());
     }
 }

@@ -18,10 +18,10 @@
 //! cosines and the cosine of the azimuth between them, and each entry averages `YAWS` yaws.
 //! The analytic crown (`analytic_sunlit`) stands in for a species with no light field.
 
+use super::crown_points::{alpha_cut, for_each_shown, luminance, Level};
 use super::textures::{srgb_to_linear, view_levels};
 use super::LightFieldBake;
 use glam::DVec3;
-use half::f16;
 
 /// Table nodes by view zenith cosine, k/(VIEW_NODES − 1).
 pub const VIEW_NODES: usize = 10;
@@ -49,12 +49,6 @@ pub const LEVEL_NODES: usize = 4;
 /// Coverage under which a sun view sees no tree (`view_light_path`).
 const SUN_VIEW_CUT: f32 = 0.25;
 
-/// Coverage at or over which a billboard at mip level `level` shows a texel (`alpha_cut` in
-/// shaders/reconstruct.inc.wgsl).
-fn alpha_cut(level: usize) -> f32 {
-    0.5 + (0.15 - 0.5) * (level as f32 / 4.0).clamp(0.0, 1.0)
-}
-
 /// One node's path histogram: weight and weighted path sum (tree heights) per bin.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Histogram {
@@ -81,50 +75,17 @@ impl Histogram {
     }
 }
 
-/// A species' own-crown sunlit fraction by view, sun and azimuth, per mip level.
+/// A species' own-crown sunlit fraction by view, sun and azimuth, and the albedo of the
+/// crown the eye sees, per mip level.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CrownLight {
     /// Per level from `FIRST_LEVEL`: VIEW_NODES × SUN_NODES × AZIMUTH_NODES × DENSITY_NODES
     /// histograms.
     levels: Vec<Vec<Histogram>>,
-}
-
-/// One mip level of one view, decoded: coverage, premultiplied luminance and depth over
-/// coverage per texel.
-struct Level {
-    side: usize,
-    coverage: Vec<f32>,
-    weight: Vec<f32>,
-    depth: Vec<f32>,
-}
-
-impl Level {
-    fn new(side: usize, color: &[u8], data: &[u16], lut: &[f32; 256]) -> Self {
-        let texels = side * side;
-        let coverage: Vec<f32> = (0..texels).map(|i| f32::from(color[4 * i + 3]) / 255.0).collect();
-        // Premultiplied colour: its luminance already carries the coverage.
-        let weight = (0..texels).map(|i| 0.2126 * lut[color[4 * i] as usize] + 0.7152 * lut[color[4 * i + 1] as usize] + 0.0722 * lut[color[4 * i + 2] as usize]).collect();
-        let depth = (0..texels).map(|i| f16::from_bits(data[2 * i]).to_f32() / coverage[i].max(1e-4)).collect();
-        Level { side, coverage, weight, depth }
-    }
-
-    /// Coverage, premultiplied luminance and premultiplied depth, filtered bilinearly at
-    /// (u, v) with clamped edges, as the GPU's sampler reads them.
-    fn bilinear(&self, u: f64, v: f64) -> (f32, f32, f32) {
-        let n = self.side as f64;
-        let (x, y) = ((u * n - 0.5).clamp(0.0, n - 1.0), (v * n - 0.5).clamp(0.0, n - 1.0));
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        let (x1, y1) = ((x0 + 1).min(self.side - 1), (y0 + 1).min(self.side - 1));
-        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let (mut a, mut l, mut d) = (0.0, 0.0, 0.0);
-        for (xi, yi, w) in [(x0, y0, (1.0 - fx) * (1.0 - fy)), (x1, y0, fx * (1.0 - fy)), (x0, y1, (1.0 - fx) * fy), (x1, y1, fx * fy)] {
-            let i = yi * self.side + xi;
-            a += w * self.coverage[i];
-            l += w * self.weight[i];
-            d += w * self.coverage[i] * self.depth[i];
-        }
-        (a, l, d)
-    }
+    /// Per level: VIEW_NODES × DENSITY_NODES of the points billboards show, each weighed by
+    /// the chance that the neighbours leave it in view: their mean linear albedo (red, green,
+    /// blue) and their sky visibility δ weighed by albedo luminance as well.
+    visible: Vec<Vec<[f32; 4]>>,
 }
 
 /// A unit direction of zenith cosine `mu` at azimuth `phi`.
@@ -220,12 +181,51 @@ impl CrownLight {
                     .collect()
             })
             .collect();
-        CrownLight { levels }
+        let visible = (0..level_count)
+            .map(|level| {
+                (0..VIEW_NODES)
+                    .flat_map(|vk| {
+                        let mut sums = [[0.0f64; 6]; DENSITY_NODES];
+                        for m in 0..YAWS {
+                            let yaw = std::f64::consts::TAU * (m as f64 + 0.5) / YAWS as f64;
+                            let eye = nearest(direction(node(vk, VIEW_NODES), yaw));
+                            add_visible(&mut sums, &views[eye][level], &bases[eye], radius, alpha_cut(FIRST_LEVEL + level));
+                        }
+                        sums.map(|[r, g, b, w, lum_occlusion, lum]| if w > 0.0 && lum > 0.0 { [(r / w) as f32, (g / w) as f32, (b / w) as f32, (lum_occlusion / lum) as f32] } else { [0.0; 4] })
+                    })
+                    .collect()
+            })
+            .collect();
+        CrownLight { levels, visible }
     }
 
     /// Memory of the tables, bytes.
     pub fn bytes(&self) -> usize {
-        self.levels.iter().map(|l| l.len() * std::mem::size_of::<Histogram>()).sum()
+        self.levels.iter().map(|l| l.len() * std::mem::size_of::<Histogram>()).sum::<usize>() + self.visible.iter().map(|a| a.len() * 16).sum::<usize>()
+    }
+
+    /// The crown points a view of zenith cosine `view_mu` sees at mip level `level`
+    /// (fractional: the levels blend) in a stand of view optical depth `tau_v`, each weighed
+    /// by the chance that the neighbours leave it in view: their mean linear albedo (red,
+    /// green, blue) and their sky visibility δ weighed by albedo luminance (so that albedo ·
+    /// δ has the points' mean luminance). A dense stand shows its crowns' outer foliage,
+    /// not the bark and inner branches that the mean over whole views (`far_field`) holds.
+    /// Linear between nodes.
+    pub fn visible_crown(&self, view_mu: f64, level: f64, tau_v: f64) -> [f64; 4] {
+        let Some(last) = self.visible.len().checked_sub(1) else { return [0.0; 4] };
+        let x = (level - FIRST_LEVEL as f64).clamp(0.0, last as f64);
+        let l0 = (x.floor() as usize).min(last);
+        let fl = x - l0 as f64;
+        let mut sum = [0.0; 4];
+        for (l, wl) in [(l0, 1.0 - fl), ((l0 + 1).min(last), fl)] {
+            for (vk, wv) in corners(view_mu, VIEW_NODES) {
+                for (dk, wd) in corners(density_coordinate(tau_v), DENSITY_NODES) {
+                    let a = self.visible[l][vk * DENSITY_NODES + dk];
+                    (0..4).for_each(|c| sum[c] += wl * wv * wd * f64::from(a[c]));
+                }
+            }
+        }
+        sum
     }
 
     /// The sunlit fraction of the crown a view of zenith cosine `view_mu` sees, under a sun of
@@ -266,47 +266,55 @@ pub fn corners(x: f64, n: usize) -> [(usize, f64); 2] {
     [(k, 1.0 - f), (k + 1, f)]
 }
 
-/// Points a side at which a level's billboards are sampled: a billboard's pixels fall
-/// anywhere on its card, between texel centres too, where the filtered coverage and depth are
-/// not the texels' own (a distant tree's pixels sit mostly on its blurred rim). At least 16,
-/// so that the coarse levels are sampled between their texels; at most 32, for the time.
-fn samples_per_side(side: usize) -> usize {
-    side.clamp(16, 32)
+/// Per density node, how likely the neighbours leave a crown point at `point` (in the view
+/// sphere of `radius` tree heights) in view: exp(−τ_v·Δ), Δ its depth below the sphere's top
+/// in tree heights (a constant offset to the crown's own top scales every weight alike). At
+/// τ_v = 2^k − 1 each node's is the one before squared, times e^−Δ.
+fn seen_by_density(point: DVec3, radius: f64) -> [f32; DENSITY_NODES] {
+    let step = (-(1.0 - point.z) * radius).exp() as f32;
+    let mut seen = 1.0f32;
+    std::array::from_fn(|_| {
+        let s = seen;
+        seen = seen * seen * step;
+        s
+    })
 }
 
-/// Adds to `h`, per density node, the points of the eye's view a billboard shows (filtered coverage at or over
-/// `cut`, in their straight colour: `fs_card_depth`, `fs_card_light`), lit along the sun's
-/// view: at the surface the eye view saw there (`surface_offset`), behind where the sun view
-/// first meets the tree (`view_light_path`), in tree heights (the sphere's `radius` per local
-/// unit), each weighed by how likely the neighbours leave it in view.
+/// Adds to `h`, per density node, the points of the eye's view a billboard shows (filtered
+/// coverage at or over `cut`, in their straight colour: `fs_card_depth`, `fs_card_light`),
+/// lit along the sun's view: at the surface the eye view saw there (`surface_offset`), behind
+/// where the sun view first meets the tree (`view_light_path`), in tree heights (the sphere's
+/// `radius` per local unit), each weighed by its albedo's luminance and by how likely the
+/// neighbours leave it in view.
 fn add_view_pair(h: &mut [Histogram; DENSITY_NODES], eye: &Level, sun: &Level, eye_basis: &super::views::ViewBasis, sun_basis: &super::views::ViewBasis, radius: f64, cut: f32) {
-    let n = samples_per_side(eye.side);
     let bin_width = 2.0 * radius / PATH_BINS as f64;
-    for y in 0..n {
-        for x in 0..n {
-            let (u, v) = ((x as f64 + 0.5) / n as f64, (y as f64 + 0.5) / n as f64);
-            let (a, luminance, depth) = eye.bilinear(u, v);
-            if a < cut || luminance <= 0.0 {
-                continue;
-            }
-            let weight = luminance / a;
-            let p = eye_basis.right * (2.0 * u - 1.0) + eye_basis.up * (1.0 - 2.0 * v) + eye_basis.back * (1.0 - 2.0 * f64::from(depth / a));
-            let (a_sun, _, depth_sun) = sun.bilinear(p.dot(sun_basis.right) * 0.5 + 0.5, 0.5 - p.dot(sun_basis.up) * 0.5);
-            let path = if a_sun < SUN_VIEW_CUT { 0.0 } else { (1.0 - 2.0 * f64::from(depth_sun / a_sun.max(1e-4)) - p.dot(sun_basis.back)).max(0.0) * radius };
-            let bin = if path <= 0.0 { 0 } else { 1 + ((path / bin_width) as usize).min(PATH_BINS - 1) };
-            // How far below the sphere's top the point lies, in tree heights: a constant
-            // offset to the crown's own top scales every weight alike.
-            // exp(−τ_v·Δ) at τ_v = 2^k − 1: each node's the one before squared, times e^−Δ.
-            let below_top = (1.0 - p.z) * radius;
-            let step = (-below_top).exp() as f32;
-            let mut seen = 1.0f32;
-            for h in h.iter_mut() {
-                h.weight[bin] += weight * seen;
-                h.path[bin] += weight * seen * path as f32;
-                seen = seen * seen * step;
-            }
+    for_each_shown(eye, eye_basis, cut, |shown| {
+        let p = shown.point;
+        let s = sun.bilinear(p.dot(sun_basis.right) * 0.5 + 0.5, 0.5 - p.dot(sun_basis.up) * 0.5);
+        let path = if s.coverage < SUN_VIEW_CUT { 0.0 } else { (1.0 - 2.0 * f64::from(s.depth / s.coverage.max(1e-4)) - p.dot(sun_basis.back)).max(0.0) * radius };
+        let bin = if path <= 0.0 { 0 } else { 1 + ((path / bin_width) as usize).min(PATH_BINS - 1) };
+        let weight = luminance(shown.albedo);
+        for (h, seen) in h.iter_mut().zip(seen_by_density(p, radius)) {
+            h.weight[bin] += weight * seen;
+            h.path[bin] += weight * seen * path as f32;
         }
-    }
+    });
+}
+
+/// Adds to `sums`, per density node, over the points of the eye's view a billboard shows,
+/// each weighed by how likely the neighbours leave it in view: albedo (red, green, blue), the
+/// weight, δ times the albedo's luminance and that luminance.
+fn add_visible(sums: &mut [[f64; 6]; DENSITY_NODES], eye: &Level, basis: &super::views::ViewBasis, radius: f64, cut: f32) {
+    for_each_shown(eye, basis, cut, |shown| {
+        let lum = f64::from(luminance(shown.albedo));
+        for (sum, seen) in sums.iter_mut().zip(seen_by_density(shown.point, radius)) {
+            let seen = f64::from(seen);
+            (0..3).for_each(|c| sum[c] += seen * f64::from(shown.albedo[c]));
+            sum[3] += seen;
+            sum[4] += seen * lum * f64::from(shown.occlusion);
+            sum[5] += seen * lum;
+        }
+    });
 }
 
 /// The crown's sunlit fraction with no light field to read: the (1 + v·l)/2 of the visible
@@ -324,6 +332,7 @@ mod tests {
     use crate::forest::Bounds;
     use crate::lightfield::{BakeSettings, ViewLayout};
     use glam::Vec3;
+    use half::f16;
 
     /// A bake of a sphere of radius `radius` tree heights: every view sees a disc filling its
     /// square, its depth the sphere's near surface, in one colour.
@@ -388,6 +397,21 @@ mod tests {
         // Between density nodes the table is linear in log2(1 + τ_v).
         let (a, b, mid) = (lit(1.0), lit(3.0), lit(2f64.powf(1.5) - 1.0));
         assert!((mid - 0.5 * (a + b)).abs() < 1e-9, "{a} {b} {mid}");
+    }
+
+    /// A sphere of one colour and one δ shows that colour and that δ from every view, at
+    /// every level and density: the weights change which points count, not their mean.
+    #[test]
+    fn a_sphere_of_one_colour_is_seen_in_that_colour() {
+        let light = CrownLight::from_bake(&sphere_bake(0.4));
+        let linear = [120u8, 150, 90].map(|c| f64::from(srgb_to_linear(c)));
+        for (mu, level, tau_v) in [(0.0, 2.0, 0.0), (0.5, 3.5, 7.0), (1.0, 5.0, 31.0)] {
+            let seen = light.visible_crown(mu, level, tau_v);
+            for c in 0..3 {
+                assert!((seen[c] / linear[c] - 1.0).abs() < 0.01, "{mu} {level} {tau_v}: {seen:?} against {linear:?}");
+            }
+            assert!((seen[3] - 0.6).abs() < 0.01, "δ {}", seen[3]);
+        }
     }
 
     #[test]

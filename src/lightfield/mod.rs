@@ -4,6 +4,7 @@
 pub mod bake;
 pub mod cache;
 pub mod crown_light;
+mod crown_points;
 pub mod far_field;
 pub mod mesh_views;
 pub mod textures;

@@ -2,7 +2,7 @@
 //! each coverage channel's far-field statistics (`lightfield::far_field`), which the terrain
 //! shader turns into a canopy layer beyond the impostors.
 
-use super::crown_shade::{CrownFrame, CrownShade, CrownSpecies};
+use super::crown_shade::{visible_crowns, CrownFrame, CrownShade, CrownSpecies, VisibleCrowns};
 use crate::forest::canopy::{channel_of, CoverageMap, CHANNELS};
 use crate::lightfield::far_field::FarField;
 use bytemuck::{Pod, Zeroable};
@@ -22,9 +22,10 @@ pub struct CanopyUniforms {
     /// 1 / h² (0: no trees), h the root-mean-square tree height, metres; and h.
     pub inv_height2: [f32; 4],
     pub height: [f32; 4],
-    /// The crowns' mean sky visibility δ (Ao) and linear albedo.
-    pub occlusion: [f32; 4],
-    pub albedo: [[f32; 4]; 3],
+    /// The crowns as the eye sees them at each density node of `crown_light` (τ_v = 0, 1, 3,
+    /// 7, 15, 31): linear albedo red, green, blue and sky visibility δ (Ao)
+    /// (`crown_shade::visible_crowns`).
+    pub crowns: VisibleCrowns,
     /// x, y: the distances over which the impostors fade out and the canopy fades in.
     pub fade: [f32; 4],
     /// The density a texel value of 1 stands for (texels store √(density / scale)).
@@ -63,9 +64,13 @@ pub fn canopy_uniforms(map: &CoverageMap, fields: &[Option<FarField>]) -> (Canop
         let h = if trees > 0.0 { (weight / trees).sqrt() } else { 0.0 };
         u.height[c] = h as f32;
         u.inv_height2[c] = if h > 0.0 { (1.0 / (h * h)) as f32 } else { 0.0 };
-        u.occlusion[c] = f.occlusion;
-        for k in 0..3 {
-            u.albedo[k][c] = f.albedo[k];
+        // Until the crowns' light fields are read (`CanopyLayer::new`), at every density the
+        // far field's means over whole views.
+        for node in &mut u.crowns {
+            for k in 0..3 {
+                node[k][c] = f.albedo[k];
+            }
+            node[3][c] = f.occlusion;
         }
         channel_fields[c] = Some(f);
     }
@@ -130,11 +135,6 @@ impl CanopyLayer {
                 f.albedo[0], f.albedo[1], f.albedo[2], f.occlusion, f.area_by_zenith[0], f.area_by_zenith[9], values.height[c]
             );
         }
-        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("canopy"),
-            contents: bytemuck::bytes_of(&values),
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-        });
         let drawn = map.density.iter().any(|d| d.iter().any(|&v| v > 0.0)) && values.height.iter().any(|&h| h > 0.0);
         let species = if drawn {
             let mut species = crowns();
@@ -145,7 +145,17 @@ impl CanopyLayer {
         } else {
             Vec::new()
         };
-        let crown = CrownShade::new(device, species, values.height);
+        values.crowns = visible_crowns(&species, &values.crowns[0]);
+        for c in (0..CHANNELS).filter(|&c| drawn && values.height[c] > 0.0) {
+            let dense = values.crowns[4];
+            tracing::info!("far forest channel {c}: its crowns seen in a stand of τ_v 15: albedo ({:.3}, {:.3}, {:.3}), sky visibility {:.2}", dense[0][c], dense[1][c], dense[2][c], dense[3][c]);
+        }
+        let crown = CrownShade::new(device, species, values.height, values.crowns);
+        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("canopy"),
+            contents: bytemuck::bytes_of(&values),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
         CanopyLayer { texture_bytes: crate::gpu::texture_bytes(&texture) + crown.texture_bytes(), view: texture.create_view(&Default::default()), sampler, uniforms, values, channel_fields, crown, drawn }
     }
 
@@ -314,11 +324,11 @@ mod tests {
         let f = FarField { area_by_zenith: [0.25; 10], albedo: [0.05, 0.08, 0.03], occlusion: 0.7, radius: 0.55 };
         let (u, fields) = canopy_uniforms(&map(1, 1, |_, _| 1.0), &[Some(f), None]);
         assert!((u.area[0][0] - 0.25).abs() < 1e-5 && u.area[1][0].abs() < 1e-5 && u.area[2][0].abs() < 1e-5);
-        assert_eq!([u.albedo[0][0], u.albedo[1][0], u.albedo[2][0], u.occlusion[0]], [0.05, 0.08, 0.03, 0.7]);
+        assert!(u.crowns.iter().all(|node| [node[0][0], node[1][0], node[2][0], node[3][0]] == [0.05, 0.08, 0.03, 0.7]));
         assert!((u.sky_depth[0] - 0.5).abs() < 1e-6);
         // 400 m² of squared height for one tree: 20 m tall.
         assert_eq!((u.height[0], u.inv_height2[0]), (20.0, 1.0 / 400.0));
-        assert_eq!((u.height[1], u.albedo[0][1]), (0.0, 0.0));
+        assert_eq!((u.height[1], u.crowns[0][0][1]), (0.0, 0.0));
         assert!(fields[0].is_some() && fields[1].is_none());
     }
 }

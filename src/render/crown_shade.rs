@@ -43,6 +43,8 @@ pub struct CrownShade {
     pub view: wgpu::TextureView,
     texture: wgpu::Texture,
     species: Vec<CrownSpecies>,
+    /// The channels' crowns as the eye sees them, which the table's sun term is relative to.
+    crowns: VisibleCrowns,
     /// Each channel's root-mean-square tree height, metres (0: no trees).
     heights: [f32; CHANNELS],
     last: Option<CrownFrame>,
@@ -62,9 +64,9 @@ pub const TEXELS: usize = AZIMUTH_NODES * VIEW_NODES * DENSITY_NODES * LEVEL_NOD
 const LAYERS: u32 = (DENSITY_NODES * LEVEL_NODES) as u32;
 
 impl CrownShade {
-    /// The table for `species` (each channel's trees `heights` metres tall), written at the
-    /// first frame.
-    pub fn new(device: &wgpu::Device, species: Vec<CrownSpecies>, heights: [f32; CHANNELS]) -> Self {
+    /// The table for `species` (each channel's trees `heights` metres tall, its crowns seen
+    /// as `crowns`), written at the first frame.
+    pub fn new(device: &wgpu::Device, species: Vec<CrownSpecies>, heights: [f32; CHANNELS], crowns: VisibleCrowns) -> Self {
         let texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("canopy crown shade"),
             size: wgpu::Extent3d { width: AZIMUTH_NODES as u32, height: VIEW_NODES as u32, depth_or_array_layers: LAYERS },
@@ -75,7 +77,7 @@ impl CrownShade {
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
-        CrownShade { view: texture.create_view(&Default::default()), texture, species, heights, last: None, by_sun: None }
+        CrownShade { view: texture.create_view(&Default::default()), texture, species, crowns, heights, last: None, by_sun: None }
     }
 
     /// GPU memory of the table, bytes.
@@ -98,7 +100,7 @@ impl CrownShade {
         }
         self.last = Some(frame);
         if self.by_sun.as_ref().is_none_or(|(tau, _)| *tau != frame.tau) {
-            let at_node = |k: usize| sunlit_table(&self.species, &CrownFrame { sun: DVec3::new((1.0 - node(k, SUN_NODES).powi(2)).sqrt(), 0.0, node(k, SUN_NODES)), ..frame });
+            let at_node = |k: usize| sunlit_table(&self.species, &self.crowns, &CrownFrame { sun: DVec3::new((1.0 - node(k, SUN_NODES).powi(2)).sqrt(), 0.0, node(k, SUN_NODES)), ..frame });
             self.by_sun = Some((frame.tau, (0..SUN_NODES).map(at_node).collect()));
         }
         let Some((_, nodes)) = &self.by_sun else { return };
@@ -113,11 +115,54 @@ impl CrownShade {
     }
 }
 
+/// Per density node of `crown_light` (τ_v = `density_depth`), each channel's crowns as the
+/// eye sees them: albedo red, green, blue and sky visibility δ, each one value per channel.
+pub type VisibleCrowns = [[[f32; CHANNELS]; 4]; DENSITY_NODES];
+
+/// A species' crowns as the eye sees them at density node `d`: `CrownLight::visible_crown`'s
+/// mean over the view and level nodes (what is left by view and level, a few per cent, the
+/// sunlit table carries: `sunlit_table`); `whole` (its far field's mean over whole views)
+/// with no light field.
+fn species_crown(s: &CrownSpecies, d: usize, whole: [f32; 4]) -> [f64; 4] {
+    let Some(light) = &s.light else { return whole.map(f64::from) };
+    let mut sum = [0.0; 4];
+    for vk in 0..VIEW_NODES {
+        for m in 0..LEVEL_NODES {
+            let v = light.visible_crown(node(vk, VIEW_NODES), (FIRST_LEVEL + m) as f64, density_depth(d));
+            (0..4).for_each(|k| sum[k] += v[k] / (VIEW_NODES * LEVEL_NODES) as f64);
+        }
+    }
+    sum
+}
+
+/// Each channel's crowns as the eye sees them (`VisibleCrowns`), its `species` weighed by
+/// their share; a channel with none keeps `whole`, as does a species with no light field.
+pub fn visible_crowns(species: &[CrownSpecies], whole: &[[f32; CHANNELS]; 4]) -> VisibleCrowns {
+    std::array::from_fn(|d| {
+        let mut sum = [[0.0f64; CHANNELS]; 4];
+        let mut weight = [0.0f64; CHANNELS];
+        for (k, s) in species.iter().enumerate().filter(|(_, s)| s.weight > 0.0) {
+            let c = channel_of(k);
+            let v = species_crown(s, d, std::array::from_fn(|i| whole[i][c]));
+            weight[c] += s.weight;
+            (0..4).for_each(|i| sum[i][c] += s.weight * v[i]);
+        }
+        std::array::from_fn(|i| std::array::from_fn(|c| if weight[c] > 0.0 { (sum[i][c] / weight[c]) as f32 } else { whole[i][c] }))
+    })
+}
+
+fn luminance(rgb: [f64; 3]) -> f64 {
+    0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
+}
+
 /// Layer m·DENSITY_NODES + d (level FIRST_LEVEL + m, density node d), row k (view zenith
 /// cosine k/(VIEW_NODES − 1)), column a ((1 − cos Δφ)/2 = a/(AZIMUTH_NODES − 1)): each
-/// channel's sunlit fraction, its `species` weighed by their share (1 where a channel has
-/// none).
-pub fn sunlit_table(species: &[CrownSpecies], frame: &CrownFrame) -> Vec<[f32; CHANNELS]> {
+/// channel's sun term relative to its `crowns` at that density node, its `species` weighed
+/// by their share (1 where a channel has none): the sunlit fraction times the luminance of
+/// the crown that view sees at that level over that of the channel's crowns, so that the
+/// crowns' albedo times the table is the billboards' mean sun term (its luminance; the
+/// colour is the density node's).
+pub fn sunlit_table(species: &[CrownSpecies], crowns: &VisibleCrowns, frame: &CrownFrame) -> Vec<[f32; CHANNELS]> {
     let sun_mu = frame.sun.z;
     let mut sum = vec![[0.0f64; CHANNELS]; TEXELS];
     let mut weight = [0.0f64; CHANNELS];
@@ -128,8 +173,14 @@ pub fn sunlit_table(species: &[CrownSpecies], frame: &CrownFrame) -> Vec<[f32; C
             let (view_mu, cos_azimuth) = (node(i / AZIMUTH_NODES % VIEW_NODES, VIEW_NODES), 1.0 - 2.0 * node(i % AZIMUTH_NODES, AZIMUTH_NODES));
             let layer = i / (AZIMUTH_NODES * VIEW_NODES);
             let (level, tau_v) = ((FIRST_LEVEL + layer / DENSITY_NODES) as f64, density_depth(layer % DENSITY_NODES));
+            let node_crown = &crowns[layer % DENSITY_NODES];
+            let channel_luminance = luminance([0, 1, 2].map(|i| f64::from(node_crown[i][c])));
             let lit = match &s.light {
-                Some(light) => light.sunlit(view_mu, sun_mu, cos_azimuth, frame.tau, level, tau_v),
+                Some(light) => {
+                    let seen = light.visible_crown(view_mu, level, tau_v);
+                    let relative = if channel_luminance > 0.0 { luminance([seen[0], seen[1], seen[2]]) / channel_luminance } else { 1.0 };
+                    light.sunlit(view_mu, sun_mu, cos_azimuth, frame.tau, level, tau_v) * relative
+                }
                 None => analytic_sunlit(view_mu, sun_mu.max(0.0), cos_azimuth, frame.tau, f64::from(s.radius)),
             };
             texel[c] += s.weight * lit;
@@ -177,7 +228,7 @@ mod tests {
         // Species 3 and 4 share channel 3 (`channel_of`); 0 to 2 are drawn nowhere.
         let species = [analytic(0.5, 0.0), analytic(0.5, 0.0), analytic(0.5, 0.0), analytic(0.5, 3.0), analytic(0.3, 1.0)];
         let sun = DVec3::new(0.6, 0.0, 0.8);
-        let table = sunlit_table(&species, &frame(sun));
+        let table = sunlit_table(&species, &visible_crowns(&species, &[[0.05; CHANNELS]; 4]), &frame(sun));
         assert_eq!(table.len(), TEXELS);
         for (i, t) in table.iter().enumerate() {
             let (view_mu, cos_azimuth) = ((i / AZIMUTH_NODES % VIEW_NODES) as f64 / 9.0, 1.0 - 2.0 * (i % AZIMUTH_NODES) as f64 / 9.0);

@@ -116,12 +116,16 @@ pub struct Renderer {
     shaders: Arc<ShaderSet>,
 }
 
+/// Where the band starts over which the streamed forest's trees fade out and the canopy
+/// layer fades in, as a share of the forest's distance (the band ends at the distance).
+pub const FOREST_FADE_FROM: f64 = 0.8;
+
 /// The distances (from, to) over which the streamed forest's trees fade out by dithering,
 /// the last fifth of its distance, and the terrain's canopy layer fades in; (0, 0) when no
 /// forest is streamed.
 fn forest_fade(settings: &RenderDesc, scene: &Scene) -> (f64, f64) {
     let fd = settings.forest_distance_m;
-    if scene.streams_forest() { (0.8 * fd, fd) } else { (0.0, 0.0) }
+    if scene.streams_forest() { (FOREST_FADE_FROM * fd, fd) } else { (0.0, 0.0) }
 }
 
 /// The canopy layer for `map`, with each species' far-field statistics as the forest pass
@@ -505,7 +509,13 @@ impl Renderer {
         self.terrain.prepare_shadow(queue, &scene.terrain, input, &self.settings, k, band);
         let tiles = &self.tiles;
         if let Some(forest) = &mut self.forest {
-            let trees = scene.trees.iter().chain(tiles.trees());
+            // The far cascade holds no scattered tree: beyond the near cascade the stands'
+            // shade on their own crowns and floor is `stand_statistics`', and their crowns in
+            // the far map shaded them again (a sun 20° high darkened the impostors 10 % below
+            // the canopy layer beyond them). It keeps the ground and the placed trees, which
+            // stand alone.
+            let scattered = (k == 0).then(|| tiles.trees()).into_iter().flatten();
+            let trees = scene.trees.iter().chain(scattered);
             let pieces: Vec<_> = job.pieces().iter().map(|p| shadow_job::window_clip_rect(p.window)).collect();
             forest.prepare_casters(&self.device, queue, trees, input, k, sun_view_proj, job.key.extent_m, &pieces);
         }

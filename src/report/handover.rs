@@ -48,6 +48,10 @@ pub struct Ring {
     pub tree: f64,
     /// Mean luminance of the other pixels, the floor between the trees (NaN where none).
     pub floor: f64,
+    /// Mean linear radiance of the scene, red, green, blue.
+    pub scene_rgb: [f64; 3],
+    /// Mean linear radiance of the canopy-only picture.
+    pub canopy_rgb: [f64; 3],
 }
 
 /// The set-up: `scene`'s first scattered layer alone (no placed trees), on flat ground at
@@ -78,9 +82,21 @@ pub fn sloped_stand(scene: &Scene, density_per_ha: f64, reach_m: f64, slope_deg:
     s
 }
 
+/// A rendered picture read back: each pixel's linear radiance (the tone map undone) and depth.
 struct Picture {
-    luminance: Vec<f64>,
+    radiance: Vec<[f64; 3]>,
     depth: Vec<f32>,
+}
+
+impl Picture {
+    fn luminance(&self, i: usize) -> f64 {
+        luminance_of(self.radiance[i])
+    }
+}
+
+/// Rec. 709 luminance of a linear colour.
+pub fn luminance_of(rgb: [f64; 3]) -> f64 {
+    0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
 }
 
 fn render(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), input: &FrameInput, size: (u32, u32)) -> Picture {
@@ -91,7 +107,7 @@ fn render(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightField
     for _ in 0..3 {
         draw(ctx, &mut renderer, scene, input, &target);
     }
-    Picture { luminance: luminance(&target.read_image(&ctx.device), scene), depth: target.read_depth(&ctx.device) }
+    Picture { radiance: radiance(&target.read_image(&ctx.device), scene), depth: target.read_depth(&ctx.device) }
 }
 
 /// Draws one frame of `scene` into `target` and copies its colour and depth for reading back,
@@ -119,15 +135,16 @@ fn ground_rise(stand: &Scene) -> f64 {
     (under(CAMERA_Y_M + 1_000.0) - under(CAMERA_Y_M)) / 1_000.0
 }
 
-/// Each pixel's linear luminance before tone mapping, `scene`'s exposure undone.
-fn luminance(img: &image::RgbaImage, scene: &Scene) -> Vec<f64> {
-    let exposure = f64::from(crate::lighting::BASE_EXPOSURE) * scene.render.exposure;
-    let decode = |v: u8| {
-        let c = f64::from(v) / 255.0;
-        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
-        -(1.0 - linear.min(0.999)).ln() / exposure
-    };
-    img.pixels().map(|p| 0.2126 * decode(p[0]) + 0.7152 * decode(p[1]) + 0.0722 * decode(p[2])).collect()
+/// The exposure of `scene`'s tone map, 1 − exp(−exposure·radiance) (`tonemap` in the shaders).
+pub fn exposure(scene: &Scene) -> f64 {
+    f64::from(crate::lighting::BASE_EXPOSURE) * scene.render.exposure
+}
+
+/// Each pixel's linear radiance before tone mapping, `scene`'s exposure undone.
+fn radiance(img: &image::RgbaImage, scene: &Scene) -> Vec<[f64; 3]> {
+    let exposure = exposure(scene);
+    let decode = |v: u8| -(1.0 - super::color::srgb_decode(v).min(0.999)).ln() / exposure;
+    img.pixels().map(|p| [decode(p[0]), decode(p[1]), decode(p[2])]).collect()
 }
 
 /// Distance from the camera to where pixel (x, y)'s ray meets the ground, a plane rising
@@ -166,21 +183,25 @@ pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLight
     let canopy = render(ctx, &canopy_only, lightfields, &input, size);
     let ground = render(ctx, &bare, lightfields, &input, size);
     let count = (until_m / ring_m).ceil() as usize;
-    // Per ring: pixels, Σ scene, Σ canopy, tree pixels, Σ tree, Σ floor.
-    let mut sums = vec![[0.0f64; 6]; count];
+    // Per ring: pixels, Σ scene, Σ canopy, tree pixels, Σ tree, Σ floor, Σ scene RGB, Σ canopy RGB.
+    let mut sums = vec![[0.0f64; 12]; count];
     for y in 0..size.1 {
         for x in 0..size.0 {
             let Some(d) = ground_distance(&camera, size, x, y, rise) else { continue };
             let Some(r) = sums.get_mut((d / ring_m) as usize) else { continue };
             let i = (y * size.0 + x) as usize;
             r[0] += 1.0;
-            r[1] += full.luminance[i];
-            r[2] += canopy.luminance[i];
+            r[1] += full.luminance(i);
+            r[2] += canopy.luminance(i);
             if full.depth[i] != ground.depth[i] {
                 r[3] += 1.0;
-                r[4] += full.luminance[i];
+                r[4] += full.luminance(i);
             } else {
-                r[5] += full.luminance[i];
+                r[5] += full.luminance(i);
+            }
+            for c in 0..3 {
+                r[6 + c] += full.radiance[i][c];
+                r[9 + c] += canopy.radiance[i][c];
             }
         }
     }
@@ -197,6 +218,8 @@ pub fn measure(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLight
                 tree_share: r[3] / r[0],
                 tree: if r[3] > 0.0 { r[4] / r[3] } else { f64::NAN },
                 floor: if floor > 0.0 { r[5] / floor } else { f64::NAN },
+                scene_rgb: [r[6] / r[0], r[7] / r[0], r[8] / r[0]],
+                canopy_rgb: [r[9] / r[0], r[10] / r[0], r[11] / r[0]],
             }
         })
         .collect()
@@ -226,9 +249,41 @@ pub fn band_means_in_flight(ctx: &GpuContext, stand: &Scene, lightfields: &(impl
             let input = FrameInput { camera: camera_at(speed_m_s * t), fov_y_deg: FOV_Y_DEG, sim_time_s: t, sun };
             renderer.stream_forest_now(&scene, &input);
             draw(ctx, &mut renderer, &scene, &input, &target);
-            let lum = luminance(&target.read_image(&ctx.device), &scene);
+            let lum: Vec<f64> = radiance(&target.read_image(&ctx.device), &scene).into_iter().map(luminance_of).collect();
             let (sum, n) = lum.iter().zip(&band).filter(|(_, b)| **b).fold((0.0, 0usize), |(s, n), (l, _)| (s + l, n + 1));
             sum / n.max(1) as f64
         })
         .collect()
+}
+
+/// Issue 11's range invariance: `stand` (from `flat_stand`) under `sun` at `size`, rendered
+/// with impostors to `reach_m` and to `far_reach_m`, each picture as displayed and blurred
+/// over the stand's tree spacing (a box at least that wide where the ground is `reach_m`
+/// away), compared in 32 × 32 blocks over the pixels whose ground lies between the two
+/// reaches: there one picture shows impostors and the other the canopy layer.
+pub fn range_invariance(ctx: &GpuContext, stand: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), sun: SunPosition, size: (u32, u32), reach_m: f64, far_reach_m: f64) -> Vec<super::profile::Block> {
+    let scene = under_sun(stand, sun);
+    let camera = camera_at(0.0);
+    let rise = ground_rise(stand);
+    let input = FrameInput { camera, fov_y_deg: FOV_Y_DEG, sim_time_s: 0.0, sun };
+    let exposure = exposure(&scene);
+    let density = scene.forest.iter().map(|l| l.density_per_m2).sum::<f64>();
+    let spacing_m = 1.0 / density.max(1e-9).sqrt();
+    let pixel_rad = FOV_Y_DEG.to_radians() / f64::from(size.1);
+    let across_px = spacing_m / (reach_m * pixel_rad);
+    let radius = ((across_px - 1.0) / 2.0).ceil().max(1.0) as u32;
+    let displayed = |reach: f64| {
+        let mut s = scene.clone();
+        s.render.forest_distance_m = reach;
+        let picture = render(ctx, &s, lightfields, &input, size);
+        let display: Vec<[f64; 3]> = picture.radiance.iter().map(|p| p.map(|v| 1.0 - (-exposure * v).exp())).collect();
+        super::profile::box_blur(&display, size, radius)
+    };
+    let near = displayed(reach_m);
+    let far = displayed(far_reach_m);
+    let compared: Vec<bool> = (0..size.1)
+        .flat_map(|y| (0..size.0).map(move |x| (x, y)))
+        .map(|(x, y)| ground_distance(&camera, size, x, y, rise).is_some_and(|d| d >= reach_m && d < far_reach_m))
+        .collect();
+    super::profile::compare_blocks(&near, &far, &compared, size)
 }

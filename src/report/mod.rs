@@ -4,9 +4,11 @@
 
 pub mod bench;
 pub mod frames;
+pub mod color;
 pub mod handover;
 pub mod metrics;
 pub mod plot;
+pub mod profile;
 pub mod screen_size;
 
 use crate::gpu::GpuContext;
