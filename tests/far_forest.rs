@@ -24,19 +24,19 @@ fn front_and_back_lit_the_canopy_layer_continues_the_impostors_without_a_step() 
         // canopy; before the canopy filled what the fading impostors leave, the band dipped by
         // 15 %. Until the canopy read its crowns' own shade from the light field
         // (`lightfield::crown_light`), back-lit impostors read 1.4 to 2.1 times the canopy
-        // and front-lit 0.6 to 1.8 % above it, and this test held front-lit to 3 %. Measured
-        // now: front-lit 1.5 to 5.2 % below the canopy, back-lit 1.4 to 4.7 % below. With
-        // the crowns' own shade left out of both pictures the rings read the same (front-lit
-        // 2.9 to 5.2 % below at 1.5 to 2.4 km): the own shade now agrees, and the rest lies in
-        // another term, which the analytic own shade, 3 % too dark front-lit, had hidden. (The 2 % is
-        // against a smooth fit through the rings outside the band; this compares with the
-        // canopy alone, ring by ring, at a quarter of the pixels.)
+        // and front-lit 0.6 to 1.8 % above it, and this test held front-lit to 3 %; then
+        // front-lit 1.5 to 5.2 % below and back-lit 1.4 to 4.7 % below, and it held both to
+        // 6 %, until the canopy's crowns took the albedo and δ of the crown points the eye sees
+        // (the whole views' mean albedo was 10 % brighter and its δ half the tops'). Measured
+        // now: front-lit 1.1 to 3.6 % below the canopy, back-lit 1.3 to 4.0 % below. (The
+        // issue's 2 % is against a smooth fit through the rings outside the band, the next
+        // test; this compares with the canopy alone, ring by ring, at a quarter of the pixels.)
         let compared: Vec<_> = rings.iter().filter(|r| r.from_m >= 0.7 * reach && r.from_m < reach && r.pixels >= 200).collect();
         assert!(compared.len() >= 8, "{name}: {} rings", compared.len());
         for r in compared {
             let ratio = r.scene / r.canopy;
             eprintln!("{name} {:>5.0} m: {} px, scene {:.5}, canopy {:.5}, ratio {ratio:.3}, tree share {:.2}", r.from_m, r.pixels, r.scene, r.canopy, r.tree_share);
-            assert!((ratio - 1.0).abs() <= 0.06, "{name}, ring at {:.0} m: the scene reads {ratio:.3} times the canopy layer alone", r.from_m);
+            assert!((ratio - 1.0).abs() <= 0.05, "{name}, ring at {:.0} m: the scene reads {ratio:.3} times the canopy layer alone", r.from_m);
         }
     }
 }

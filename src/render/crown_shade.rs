@@ -159,9 +159,9 @@ fn luminance(rgb: [f64; 3]) -> f64 {
 /// cosine k/(VIEW_NODES − 1)), column a ((1 − cos Δφ)/2 = a/(AZIMUTH_NODES − 1)): each
 /// channel's sun term relative to its `crowns` at that density node, its `species` weighed
 /// by their share (1 where a channel has none): the sunlit fraction times the luminance of
-/// the crown that view sees at that level over that of the channel's crowns, so that the
-/// crowns' albedo times the table is the billboards' mean sun term (its luminance; the
-/// colour is the density node's).
+/// the crown that view sees at that level over that of the channel's crowns (1 for a species
+/// with no light field), so that the crowns' albedo times the table is the billboards' mean
+/// sun term (its luminance; the colour is the density node's).
 pub fn sunlit_table(species: &[CrownSpecies], crowns: &VisibleCrowns, frame: &CrownFrame) -> Vec<[f32; CHANNELS]> {
     let sun_mu = frame.sun.z;
     let mut sum = vec![[0.0f64; CHANNELS]; TEXELS];
