@@ -7,14 +7,22 @@ use sylva::report::{handover, profile};
 use sylva::sun::SunPosition;
 use sylva::Scene;
 
-#[test]
-fn front_and_back_lit_the_canopy_layer_continues_the_impostors_without_a_step() {
+/// The set-up of every test here: `dense.ron`'s fir alone at 300 trees/ha on flat ground
+/// (`handover::flat_stand`), impostors to `reach_m`, with its light field (cached between
+/// runs).
+fn firs(reach_m: f64) -> (sylva::gpu::GpuContext, Scene, Vec<LightFieldBake>) {
     let ctx = sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)");
     let dense = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/dense.ron");
-    let reach = 3_000.0;
-    let stand = handover::flat_stand(&Scene::build(&sylva::scenario::load_file(&dense).unwrap()).unwrap(), 300.0, reach);
+    let stand = handover::flat_stand(&Scene::build(&sylva::scenario::load_file(&dense).unwrap()).unwrap(), 300.0, reach_m);
     let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
-    let lightfields: Vec<LightFieldBake> = stand.species.iter().map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, stand.bake, Some(&cache)).0).collect();
+    let lightfields = stand.species.iter().map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, stand.bake, Some(&cache)).0).collect();
+    (ctx, stand, lightfields)
+}
+
+#[test]
+fn front_and_back_lit_the_canopy_layer_continues_the_impostors_without_a_step() {
+    let reach = 3_000.0;
+    let (ctx, stand, lightfields) = firs(reach);
     // The sun 45° high behind the camera, then ahead of it (the crowns' shaded sides).
     for (name, azimuth_deg) in [("front-lit", 180.0), ("back-lit", 0.0)] {
         let rings = handover::measure(&ctx, &stand, &lightfields, SunPosition { azimuth_deg, elevation_deg: 45.0 }, (320, 180), 100.0, reach);
@@ -43,12 +51,8 @@ fn front_and_back_lit_the_canopy_layer_continues_the_impostors_without_a_step() 
 
 #[test]
 fn in_level_flight_the_band_where_trees_hand_over_to_the_canopy_holds_its_mean() {
-    let ctx = sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)");
-    let dense = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/dense.ron");
     // Impostors to 1.5 km: the band, 1.2 to 1.5 km away, fills the lowest rows of the picture.
-    let stand = handover::flat_stand(&Scene::build(&sylva::scenario::load_file(&dense).unwrap()).unwrap(), 300.0, 1_500.0);
-    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
-    let lightfields: Vec<LightFieldBake> = stand.species.iter().map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, stand.bake, Some(&cache)).0).collect();
+    let (ctx, stand, lightfields) = firs(1_500.0);
     // Issue 11's temporal criterion: 10 s of level flight at 60 fps (here 100 m/s), the band's
     // mean within 1 % from one frame to the next. A camera standing still gives the same mean
     // in every frame to the last digit, so what changes is the trees' sampling as they move
@@ -70,12 +74,8 @@ fn in_level_flight_the_band_where_trees_hand_over_to_the_canopy_holds_its_mean()
 
 #[test]
 fn across_the_band_the_radial_profile_follows_its_trend_and_the_range_does_not_change_the_forest() {
-    let ctx = sylva::gpu::create_headless(None).expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)");
-    let dense = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/dense.ron");
     let reach = 3_000.0;
-    let stand = handover::flat_stand(&Scene::build(&sylva::scenario::load_file(&dense).unwrap()).unwrap(), 300.0, reach);
-    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lightfields");
-    let lightfields: Vec<LightFieldBake> = stand.species.iter().map(|s| sylva::lightfield::cook(&ctx.device, &ctx.queue, &s.name, &s.model, stand.bake, Some(&cache)).0).collect();
+    let (ctx, stand, lightfields) = firs(reach);
     // Issue 11's acceptance, 300 firs/ha, the sun 45° high, front- and back-lit. Measured at
     // 640 × 360: the band's rings within 1.94 and 1.96 % of the fit (ΔE₀₀ at most 0.26), the
     // step across it +1.60 and +1.50 %. Before the canopy's crowns took the albedo and δ of

@@ -75,8 +75,8 @@ impl Histogram {
     }
 }
 
-/// A species' own-crown sunlit fraction by view, sun and azimuth, and the albedo of the
-/// crown the eye sees, per mip level.
+/// A species' own-crown sunlit fraction by view, sun and azimuth, and the albedo and sky
+/// visibility of the crown the eye sees, per mip level.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CrownLight {
     /// Per level from `FIRST_LEVEL`: VIEW_NODES × SUN_NODES × AZIMUTH_NODES × DENSITY_NODES
