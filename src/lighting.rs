@@ -137,6 +137,11 @@ pub fn apply_haze(light: &Lighting, radiance: Vec3, distance: f32, visibility_m:
     radiance * t + light.sky_horizon * (1.0 - t)
 }
 
+/// Rec. 709 luminance of a linear colour.
+pub fn luminance(rgb: [f64; 3]) -> f64 {
+    0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
+}
+
 /// Tone mapping to display-linear [0, 1): 1 − exp(−exposure · x).
 pub fn tonemap(radiance: Vec3, exposure: f32) -> Vec3 {
     Vec3::ONE - (-radiance * exposure).exp()

@@ -18,7 +18,8 @@
 //! cosines and the cosine of the azimuth between them, and each entry averages `YAWS` yaws.
 //! The analytic crown (`analytic_sunlit`) stands in for a species with no light field.
 
-use super::crown_points::{alpha_cut, for_each_shown, luminance, Level};
+use super::crown_points::{alpha_cut, for_each_shown, Level};
+use crate::lighting::luminance;
 use super::textures::{srgb_to_linear, view_levels};
 use super::LightFieldBake;
 use glam::DVec3;
@@ -293,7 +294,7 @@ fn add_view_pair(h: &mut [Histogram; DENSITY_NODES], eye: &Level, sun: &Level, e
         let s = sun.bilinear(p.dot(sun_basis.right) * 0.5 + 0.5, 0.5 - p.dot(sun_basis.up) * 0.5);
         let path = if s.coverage < SUN_VIEW_CUT { 0.0 } else { (1.0 - 2.0 * f64::from(s.depth / s.coverage.max(1e-4)) - p.dot(sun_basis.back)).max(0.0) * radius };
         let bin = if path <= 0.0 { 0 } else { 1 + ((path / bin_width) as usize).min(PATH_BINS - 1) };
-        let weight = luminance(shown.albedo);
+        let weight = luminance(shown.albedo.map(f64::from)) as f32;
         for (h, seen) in h.iter_mut().zip(seen_by_density(p, radius)) {
             h.weight[bin] += weight * seen;
             h.path[bin] += weight * seen * path as f32;
@@ -306,7 +307,7 @@ fn add_view_pair(h: &mut [Histogram; DENSITY_NODES], eye: &Level, sun: &Level, e
 /// weight, δ times the albedo's luminance and that luminance.
 fn add_visible(sums: &mut [[f64; 6]; DENSITY_NODES], eye: &Level, basis: &super::views::ViewBasis, radius: f64, cut: f32) {
     for_each_shown(eye, basis, cut, |shown| {
-        let lum = f64::from(luminance(shown.albedo));
+        let lum = luminance(shown.albedo.map(f64::from));
         for (sum, seen) in sums.iter_mut().zip(seen_by_density(shown.point, radius)) {
             let seen = f64::from(seen);
             (0..3).for_each(|c| sum[c] += seen * f64::from(shown.albedo[c]));

@@ -31,11 +31,6 @@ pub(super) struct Filtered {
     pub occlusion: f32,
 }
 
-/// Rec. 709 luminance of a linear colour.
-pub(super) fn luminance(c: [f32; 3]) -> f32 {
-    0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
-}
-
 impl Level {
     /// `color` the level's premultiplied sRGB-encoded RGBA (`textures::view_levels`), `data`
     /// its premultiplied depth and δ, `lut` sRGB to linear.
@@ -92,7 +87,7 @@ pub(super) fn for_each_shown(eye: &Level, basis: &ViewBasis, cut: f32, mut f: im
         for x in 0..n {
             let (u, v) = ((x as f64 + 0.5) / n as f64, (y as f64 + 0.5) / n as f64);
             let s = eye.bilinear(u, v);
-            if s.coverage < cut || luminance(s.color) <= 0.0 {
+            if s.coverage < cut || crate::lighting::luminance(s.color.map(f64::from)) <= 0.0 {
                 continue;
             }
             let point = basis.right * (2.0 * u - 1.0) + basis.up * (1.0 - 2.0 * v) + basis.back * (1.0 - 2.0 * f64::from(s.depth / s.coverage));

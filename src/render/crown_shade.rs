@@ -7,6 +7,7 @@
 
 use crate::forest::canopy::{channel_of, CHANNELS};
 use crate::lightfield::crown_light::{analytic_sunlit, corners, density_depth, node, CrownLight, AZIMUTH_NODES, DENSITY_NODES, FIRST_LEVEL, LEVEL_NODES, SUN_NODES, VIEW_NODES};
+use crate::lighting::luminance;
 use glam::DVec3;
 use half::f16;
 use std::sync::Arc;
@@ -149,10 +150,6 @@ pub fn visible_crowns(species: &[CrownSpecies], whole: &[[f32; CHANNELS]; 4]) ->
         }
         std::array::from_fn(|i| std::array::from_fn(|c| if weight[c] > 0.0 { (sum[i][c] / weight[c]) as f32 } else { whole[i][c] }))
     })
-}
-
-fn luminance(rgb: [f64; 3]) -> f64 {
-    0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
 }
 
 /// Layer m·DENSITY_NODES + d (level FIRST_LEVEL + m, density node d), row k (view zenith

@@ -14,12 +14,6 @@ pub struct Lab {
     pub b: f64,
 }
 
-/// The display's linear value of an 8-bit sRGB level (IEC 61966-2-1).
-pub fn srgb_decode(level: u8) -> f64 {
-    let c = f64::from(level) / 255.0;
-    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
-}
-
 /// CIELAB of a linear sRGB colour (each channel 0–1), white at D65.
 pub fn lab_from_linear_srgb(rgb: [f64; 3]) -> Lab {
     let [r, g, b] = rgb;
@@ -129,8 +123,10 @@ mod tests {
         close(lab_from_linear_srgb([1.0, 0.0, 0.0]), (53.24, 80.09, 67.20), "red");
         close(lab_from_linear_srgb([0.0, 1.0, 0.0]), (87.73, -86.18, 83.18), "green");
         close(lab_from_linear_srgb([0.0, 0.0, 1.0]), (32.30, 79.19, -107.86), "blue");
-        assert_eq!(srgb_decode(0), 0.0);
-        assert_eq!(srgb_decode(255), 1.0);
-        assert!((srgb_decode(188) - 0.5029).abs() < 1e-3);
+        // The decode the measures read pictures with (IEC 61966-2-1).
+        let decode = |v: u8| f64::from(crate::lightfield::textures::srgb_to_linear(v));
+        assert_eq!(decode(0), 0.0);
+        assert_eq!(decode(255), 1.0);
+        assert!((decode(188) - 0.5029).abs() < 1e-3);
     }
 }

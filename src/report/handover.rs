@@ -13,6 +13,8 @@
 use crate::app::headless::{HeadlessTarget, COLOR_FORMAT};
 use crate::camera::CameraPose;
 use crate::gpu::GpuContext;
+use crate::lighting::luminance;
+use crate::lightfield::textures::srgb_to_linear;
 use crate::lightfield::SpeciesLightFields;
 use crate::render::FrameInput;
 use crate::scenario::SunKeyframe;
@@ -90,13 +92,8 @@ struct Picture {
 
 impl Picture {
     fn luminance(&self, i: usize) -> f64 {
-        luminance_of(self.radiance[i])
+        luminance(self.radiance[i])
     }
-}
-
-/// Rec. 709 luminance of a linear colour.
-pub fn luminance_of(rgb: [f64; 3]) -> f64 {
-    0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
 }
 
 fn render(ctx: &GpuContext, scene: &Scene, lightfields: &(impl SpeciesLightFields + ?Sized), input: &FrameInput, size: (u32, u32)) -> Picture {
@@ -143,7 +140,7 @@ pub fn exposure(scene: &Scene) -> f64 {
 /// Each pixel's linear radiance before tone mapping, `scene`'s exposure undone.
 fn radiance(img: &image::RgbaImage, scene: &Scene) -> Vec<[f64; 3]> {
     let exposure = exposure(scene);
-    let decode = |v: u8| -(1.0 - super::color::srgb_decode(v).min(0.999)).ln() / exposure;
+    let decode = |v: u8| -(1.0 - f64::from(srgb_to_linear(v)).min(0.999)).ln() / exposure;
     img.pixels().map(|p| [decode(p[0]), decode(p[1]), decode(p[2])]).collect()
 }
 
@@ -249,7 +246,7 @@ pub fn band_means_in_flight(ctx: &GpuContext, stand: &Scene, lightfields: &(impl
             let input = FrameInput { camera: camera_at(speed_m_s * t), fov_y_deg: FOV_Y_DEG, sim_time_s: t, sun };
             renderer.stream_forest_now(&scene, &input);
             draw(ctx, &mut renderer, &scene, &input, &target);
-            let lum: Vec<f64> = radiance(&target.read_image(&ctx.device), &scene).into_iter().map(luminance_of).collect();
+            let lum: Vec<f64> = radiance(&target.read_image(&ctx.device), &scene).into_iter().map(luminance).collect();
             let (sum, n) = lum.iter().zip(&band).filter(|(_, b)| **b).fold((0.0, 0usize), |(s, n), (l, _)| (s + l, n + 1));
             sum / n.max(1) as f64
         })
@@ -276,7 +273,7 @@ pub fn range_invariance(ctx: &GpuContext, stand: &Scene, lightfields: &(impl Spe
         let mut s = scene.clone();
         s.render.forest_distance_m = reach;
         let picture = render(ctx, &s, lightfields, &input, size);
-        let display: Vec<[f64; 3]> = picture.radiance.iter().map(|p| p.map(|v| 1.0 - (-exposure * v).exp())).collect();
+        let display: Vec<[f64; 3]> = picture.radiance.iter().map(|&p| super::profile::displayed(p, exposure)).collect();
         super::profile::box_blur(&display, size, radius)
     };
     let near = displayed(reach_m);

@@ -4,8 +4,9 @@
 //! with impostors to R and to 2.5 R, compared block by block between R and 2.5 R).
 
 use super::color::{delta_e_2000, lab_from_linear_srgb};
-use super::handover::{luminance_of, Ring};
-use glam::{DMat3, DVec3};
+use super::handover::Ring;
+use crate::lighting::luminance;
+use glam::{DMat3, DVec3, Vec3};
 
 /// Where the transition band lies, as a share of the impostor range R: impostors fade out and
 /// the canopy fades in over its last fifth.
@@ -43,11 +44,12 @@ fn basis(d_m: f64, reach_m: f64) -> DVec3 {
     DVec3::new(1.0, u, u * u)
 }
 
-/// Weighted least squares of `value` over `rings` in `basis` (weights: the rings' pixels).
-fn fit(rings: &[&Ring], reach_m: f64, value: impl Fn(&Ring) -> f64) -> DVec3 {
+/// Weighted least squares of `value` over `rings` (each `width` wide) in `basis` (weights:
+/// the rings' pixels).
+fn fit(rings: &[&Ring], width: f64, reach_m: f64, value: impl Fn(&Ring) -> f64) -> DVec3 {
     let (mut normal, mut rhs) = (DMat3::ZERO, DVec3::ZERO);
     for r in rings {
-        let b = basis(r.from_m + 0.5 * ring_width(rings), reach_m);
+        let b = basis(r.from_m + 0.5 * width, reach_m);
         let w = r.pixels as f64;
         normal += DMat3::from_cols(b * b.x, b * b.y, b * b.z) * w;
         rhs += b * (w * value(r));
@@ -68,17 +70,17 @@ pub fn radial_profile(rings: &[Ring], reach_m: f64, exposure: f64, min_pixels: u
     let used: Vec<&Ring> = rings.iter().filter(|r| r.pixels >= min_pixels && r.from_m >= 0.5 * reach_m && r.from_m < 3.0 * reach_m).collect();
     let outside: Vec<&Ring> = used.iter().copied().filter(|r| !in_band(r)).collect();
     let width = ring_width(&used);
-    let coefficients: Vec<DVec3> = (0..3).map(|c| fit(&outside, reach_m, |r| r.scene_rgb[c])).collect();
+    let coefficients: Vec<DVec3> = (0..3).map(|c| fit(&outside, width, reach_m, |r| r.scene_rgb[c])).collect();
     let fitted = |r: &Ring| {
         let b = basis(r.from_m + 0.5 * width, reach_m);
         [coefficients[0].dot(b), coefficients[1].dot(b), coefficients[2].dot(b)]
     };
-    let displayed = |rgb: [f64; 3]| lab_from_linear_srgb(rgb.map(|v| 1.0 - (-exposure * v).exp()));
-    let residual = |r: &Ring| luminance_of(r.scene_rgb) / luminance_of(fitted(r)) - 1.0;
+    let seen = |rgb: [f64; 3]| lab_from_linear_srgb(displayed(rgb, exposure));
+    let residual = |r: &Ring| luminance(r.scene_rgb) / luminance(fitted(r)) - 1.0;
     let band = used
         .iter()
         .filter(|r| in_band(r))
-        .map(|r| BandRing { from_m: r.from_m, luminance_ratio: 1.0 + residual(r), delta_e: delta_e_2000(displayed(r.scene_rgb), displayed(fitted(r))) })
+        .map(|r| BandRing { from_m: r.from_m, luminance_ratio: 1.0 + residual(r), delta_e: delta_e_2000(seen(r.scene_rgb), seen(fitted(r))) })
         .collect();
     let fit_rms = (outside.iter().map(|r| residual(r).powi(2)).sum::<f64>() / outside.len().max(1) as f64).sqrt();
     let before = outside.iter().rev().find(|r| r.from_m < BAND.0 * reach_m);
@@ -88,6 +90,12 @@ pub fn radial_profile(rings: &[Ring], reach_m: f64, exposure: f64, min_pixels: u
         _ => f64::NAN,
     };
     ProfileCheck { band, fit_rms, step }
+}
+
+/// `radiance` as displayed, linear in [0, 1), under the tone map's `exposure`
+/// (`lighting::tonemap`).
+pub fn displayed(radiance: [f64; 3], exposure: f64) -> [f64; 3] {
+    crate::lighting::tonemap(Vec3::from_array(radiance.map(|v| v as f32)), exposure as f32).to_array().map(f64::from)
 }
 
 /// One 32 × 32 block of the range-invariance comparison.
@@ -164,7 +172,7 @@ pub fn compare_blocks(near: &[[f64; 3]], far: &[[f64; 3]], compared: &[bool], si
                     pixels: n,
                     delta_e: de / n as f64,
                     delta_e_of_means: delta_e_2000(lab_from_linear_srgb(mean_near), lab_from_linear_srgb(mean_far)),
-                    luminance_ratio: luminance_of(mean_far) / luminance_of(mean_near),
+                    luminance_ratio: luminance(mean_far) / luminance(mean_near),
                 });
             }
         }
