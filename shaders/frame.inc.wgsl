@@ -121,16 +121,50 @@ fn cascade_visibility_at(p_near: vec3<f32>, p_far: vec3<f32>, p_far_read: vec3<f
 // crown points the eye sees lie at depths δ below the tops distributed as the view's gap
 // fraction falls, p(δ) ∝ exp(-τ_v·δ/h) on [0, h], and the sun reaches depth δ through the
 // neighbours with the gap fraction exp(-τ_l·δ/h) (the Boolean model; Nilson 1971, Bruneton &
-// Neyret 2012, sec. 4). Averaged over them: x, the sun's share, τ_v/(τ_v+τ_l) for a deep
-// canopy and the whole crown's mean for a sparse one, all of it in the hot spot
-// (`correlation` 1), where the eye sees what the sun lights; y, their mean depth as a fraction
-// of h, for the neighbours' share of the sky.
-fn stand_statistics(tau_v: f32, tau_l: f32, correlation: f32) -> vec2<f32> {
+// Neyret 2012, sec. 4). The two rays from one point are not independent: where they run
+// closer than a crown's width they cross the same gaps, and a point the eye sees is one the
+// sun's ray leaves through the opening the eye looks down (the crowns' hot spot; Kuusk 1985).
+// At height z above the point they lie z·Δ apart (`stand_separation`, k = Δ·h / w, w the
+// crowns' correlation length), and of the sun's depth the share they cross together,
+// exp(-k·z/h) at each height, is taken off (at most the smaller depth, so the sun never sees
+// a point better than the eye does): along δ, min(τ_v, τ_l)·(δ/h)·`shared_path`(k·δ/h).
+// Averaged over the points the eye sees, the shared part evaluated at their mean depth δ̄
+// (within 6 % of the integral over τ from 0.3 to 30 and k from 0 to 100): x, the sun's share,
+// τ_v/(τ_v+τ_l') with τ_l' the sun's depth less the shared part, for a deep canopy, the whole
+// crown's mean for a sparse one, and all of it where the rays coincide; y, δ̄ / h, for the
+// neighbours' share of the sky.
+fn stand_statistics(tau_v: f32, tau_l: f32, k: f32) -> vec2<f32> {
     let v = max(tau_v, 1e-4);
-    let l = max(tau_l, 0.0);
     let seen = 1.0 - exp(-v);
-    let lit = v / (v + l) * (1.0 - exp(-(v + l))) / seen;
-    return vec2<f32>(mix(lit, 1.0, correlation), max(1.0 / v - exp(-v) / seen, 0.0));
+    let depth = max(1.0 / v - exp(-v) / seen, 0.0);
+    let l = max(tau_l, 0.0);
+    let apart = l - min(v, l) * shared_path(k * depth);
+    let lit = v / (v + apart) * (1.0 - exp(-(v + apart))) / seen;
+    return vec2<f32>(lit, depth);
+}
+
+// The mean over [0, x] of exp(-t): the share of a path of length x (in correlation lengths
+// of separation at its far end) along which two diverging rays still cross the same gaps.
+fn shared_path(x: f32) -> f32 {
+    return select((1.0 - exp(-x)) / max(x, 1e-6), 1.0 - 0.5 * x, x < 1e-3);
+}
+
+// k of `stand_statistics`: how far apart the rays to the eye (`to_eye`) and to the sun (`l`)
+// from a crown point run, per tree height climbed (Δ = |v_xy / v_z - l_xy / l_z|), in the
+// crowns' correlation length w. Two discs of diameter D shifted by d overlap by about
+// 1 - (4/π)·d/D, which exp(-d/w) follows for w = π·D/4; D = 2h·√(a(0°)/π) from the crowns'
+// area from above, `area_top`, in tree heights squared: k = 2Δ / √(π·a(0°)).
+fn stand_separation(to_eye: vec3<f32>, l: vec3<f32>, area_top: f32) -> f32 {
+    let apart = length(to_eye.xy / max(to_eye.z, 0.05) - l.xy / max(l.z, 0.05));
+    return 2.0 * apart * inverseSqrt(max(3.14159265 * area_top, 1e-6));
+}
+
+// The forest floor's share of the sun beyond the near cascade, under a stand of depths tau_v
+// and tau_l: the gap fraction towards the sun from the floor, less the shared part of
+// `stand_statistics` over the whole height.
+fn stand_floor_lit(tau_v: f32, tau_l: f32, k: f32) -> f32 {
+    let l = max(tau_l, 0.0);
+    return exp(-(l - min(max(tau_v, 0.0), l) * shared_path(k)));
 }
 
 // How far a point `distance_m` from the eye is into the band where the scattered forest's

@@ -139,7 +139,7 @@ fn stand_lighting(depth_m: f32, spacing_m: f32, height_m: f32, entry: vec3<f32>,
     let per_stand = height_m * height_m / (spacing_m * spacing_m);
     let mu = clamp(to_eye.z, 0.0, 1.0);
     let tau_v = max(species.area.x + mu * (species.area.y + mu * species.area.z), 0.0) / max(mu, 0.05) * per_stand;
-    let correlation = exp(-frame.tree_light.z * acos(clamp(dot(to_eye, frame.sun_dir.xyz), -1.0, 1.0)));
-    let stats = stand_statistics(tau_v, species.params.w * per_stand, correlation);
+    let k = stand_separation(to_eye, frame.sun_dir.xyz, species.area.x + species.area.y + species.area.z);
+    let stats = stand_statistics(tau_v, species.params.w * per_stand, k);
     return vec2<f32>(map.x * mix(stats.x, 1.0, map.y), mix(stats.y * height_m, depth_m, map.y));
 }

@@ -191,7 +191,7 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 // the impostors leave (k = w·C beyond the band).
 // - The forest floor, wherever the scatter puts trees (under the impostors too): the shadow
 //   maps where they hold it; beyond them, lit where the sun's ray misses the crowns (T_l),
-//   wholly in the hot spot, where the eye looks down the sun's own gaps; it sees the sky
+//   less the gaps it shares with the eye's ray (`stand_floor_lit`); it sees the sky
 //   through the gaps around it (the gap fraction at 60°, the hemisphere's mean).
 // - The crowns, lit by `forest_radiance` as the impostors are, with the albedo and δ of the
 //   crown points the eye sees in their light fields (`seen_crown`), the neighbours' shade
@@ -230,9 +230,11 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     // and a grazing sun finds there no acne of the ground's own depth.
     let tops = in.shadow_far + (frame.shadow_far_view_proj * vec4<f32>(l * (height / max(l.z, 0.05)), 0.0)).xyz;
     let map = cascade_visibility_at(in.shadow_near, in.shadow_far, tops);
-    // The hot spot's correlation, exp(-a2·γ): also forest_radiance's hot spot term.
+    // The crowns' own hot spot, f(v, l) = 1 - a1·(1 - exp(-a2·γ)), as `forest_radiance`'s.
     let correlation = exp(-frame.tree_light.z * acos(v_dot_l));
-    let floor_lit = map.x * mix(mix(exp(-tau_l), 1.0, correlation), 1.0, map.y);
+    let area_top = dot(share, canopy.area[0] + canopy.area[1] + canopy.area[2]);
+    let k = stand_separation(to_eye, l, area_top);
+    let floor_lit = map.x * mix(stand_floor_lit(tau_v, tau_l, k), 1.0, map.y);
     let sun = frame.sun_irradiance.rgb * (max(dot(n, l), 0.0) * floor_lit);
     let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth)));
     let floor = albedo * (sun + sky) / PI;
@@ -240,7 +242,7 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     let own = crown_sunlit(to_eye, l, mu, dist, tau_v, share, pixel);
     let hot_spot = 1.0 - frame.tree_light.y * (1.0 - correlation);
     let spacing = inverseSqrt(max(dot(d, canopy.inv_height2), 1e-8));
-    let stats = stand_statistics(tau_v, tau_l, correlation);
+    let stats = stand_statistics(tau_v, tau_l, k);
     // The near cascade holds the ground's own shade under the crowns, not theirs.
     let crowns = lit_crown(crown.rgb, crown.a, own * hot_spot, n.z, stats.y * height, spacing, stats.x * mix(map.x, 1.0, map.y));
     // The ground is seen only where no impostor stands: in the band, the impostors still cover

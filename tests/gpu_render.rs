@@ -535,18 +535,7 @@ fn the_far_forest_lies_where_the_scatter_puts_trees_and_nowhere_else() {
 fn reflectance_from_above(scene: &Scene) -> f64 {
     let sun = SunPosition { azimuth_deg: 180.0, elevation_deg: 70.0 };
     let camera = CameraPose { position: DVec3::new(3_000.0, 3_000.0, 350.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
-    let img = render(scene, &input(camera, sun));
-    let exposure = f64::from(lighting::BASE_EXPOSURE) * scene.render.exposure;
-    let decode = |v: u8| {
-        let c = f64::from(v) / 255.0;
-        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
-        -(1.0 - linear.min(0.999)).ln() / exposure
-    };
-    let luminance = |c: [f64; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
-    let radiance: f64 = img.pixels().map(|p| luminance([decode(p[0]), decode(p[1]), decode(p[2])])).sum::<f64>() / f64::from(SIZE.0 * SIZE.1);
-    let light = lighting::lighting(&sun);
-    let e = light.sun_irradiance * light.sun_dir.z + light.sky_irradiance;
-    std::f64::consts::PI * radiance / luminance([f64::from(e.x), f64::from(e.y), f64::from(e.z)])
+    seen_reflectance(scene, &render(scene, &input(camera, sun)), &sun, false)
 }
 
 #[test]
@@ -645,4 +634,66 @@ fn the_first_frame_draws_each_forest_pipeline_once_where_no_pixel_shows_it() {
         diff_image.save(dir.join("warm-up-diff.png")).unwrap();
         panic!("the first frame differs from the second, the same view: see {}", dir.display());
     }
+}
+
+/// π × the mean linear luminance over the picture's lower half or all of it, un-tone-mapped
+/// from the output, ÷ the sun's and the sky's irradiance on level ground: the stand's mean
+/// reflectance as seen.
+fn seen_reflectance(scene: &Scene, img: &image::RgbaImage, sun: &SunPosition, lower_half: bool) -> f64 {
+    let exposure = f64::from(lighting::BASE_EXPOSURE) * scene.render.exposure;
+    let decode = |v: u8| {
+        let c = f64::from(v) / 255.0;
+        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
+        -(1.0 - linear.min(0.999)).ln() / exposure
+    };
+    let rows = if lower_half { img.height() / 2 } else { 0 }..img.height();
+    let pixels: Vec<_> = rows.flat_map(|y| (0..img.width()).map(move |x| (x, y))).collect();
+    let radiance: f64 = pixels.iter().map(|&(x, y)| { let p = img.get_pixel(x, y); lighting::luminance([decode(p[0]), decode(p[1]), decode(p[2])]) }).sum::<f64>() / pixels.len() as f64;
+    let light = lighting::lighting(sun);
+    let e = light.sun_irradiance * light.sun_dir.z + light.sky_irradiance;
+    std::f64::consts::PI * radiance / lighting::luminance([f64::from(e.x), f64::from(e.y), f64::from(e.z)])
+}
+
+#[test]
+fn beyond_the_near_shadow_map_the_stand_statistics_light_a_stand_as_the_map_does() {
+    // Each demo species in a stand on flat ground, seen from low enough that the picture's
+    // lower half lies inside the near shadow map: lit once by that map (each tree point its
+    // own sun and its neighbours' shade) and once with no near map (`near_shadow_m: 0`), by
+    // the stand's statistics, as every tree past the map's reach is (and the canopy layer).
+    // Where the two disagree a flight over the forest sees a ring at the map's edge.
+    let demo = demo_scene();
+    let hm = Heightmap::from_rows_north_first(2, 2, &[100.0; 4], DVec2::ZERO, DVec2::splat(6_000.0));
+    let mut scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun_at(180.0, 45.0), demo.render.clone());
+    scene.species = demo.species.clone();
+    scene.render.visibility_m = 1.0e7;
+    // (camera height above the ground, pitch, sun elevation, sun azimuth; the camera looks
+    // north, so a sun at azimuth 180° lights the trees from behind it, 0° from ahead)
+    let views = [(250.0, -90.0, 70.0, 180.0), (150.0, -45.0, 45.0, 180.0), (150.0, -45.0, 45.0, 0.0), (150.0, -45.0, 45.0, 90.0), (100.0, -30.0, 20.0, 180.0), (100.0, -30.0, 20.0, 0.0)];
+    let mut errors = Vec::new();
+    for (k, species) in demo.species.iter().enumerate() {
+        for density_per_m2 in [0.03, 0.01] {
+            let height_m = demo.forest.iter().find(|l| l.species == k).map_or(20.0, |l| l.height_m);
+            scene.forest = vec![sylva::forest::scatter::ScatterLayer { species: k, density_per_m2, slope_deg: (0.0, 90.0), altitude_m: (0.0, 1_000.0), mask: None, height_m, height_variation: 0.2, seed: 9 + k as u64 }];
+            for &(above_m, pitch_deg, elevation_deg, azimuth_deg) in &views {
+                let sun = SunPosition { azimuth_deg, elevation_deg };
+                let camera = CameraPose { position: DVec3::new(3_000.0, 3_000.0, 100.0 + above_m), heading_deg: 0.0, pitch_deg, roll_deg: 0.0 };
+                let mut seen = |near_shadow_m: f64| {
+                    scene.render.near_shadow_m = near_shadow_m;
+                    seen_reflectance(&scene, &render(&scene, &input(camera, sun)), &sun, true)
+                };
+                let (by_map, by_statistics) = (seen(300.0), seen(0.0));
+                let error = by_statistics / by_map - 1.0;
+                eprintln!("{} {:.0}/ha, {above_m} m up, pitch {pitch_deg}°, sun {elevation_deg}° at {azimuth_deg}°: by the near map {by_map:.4}, by the statistics {by_statistics:.4} ({:+.1} %)", species.name, density_per_m2 * 1e4, 100.0 * error);
+                errors.push(error);
+            }
+        }
+    }
+    let mean = errors.iter().map(|e| e.abs()).sum::<f64>() / errors.len() as f64;
+    let worst = errors.iter().fold(0.0f64, |w, e| w.max(e.abs()));
+    eprintln!("statistics against the near map: mean {:.1} %, worst {:.1} %", 100.0 * mean, 100.0 * worst);
+    // Measured: mean 7.5 %, worst 19.0 % (spruce, 300/ha, a sun 20° high ahead), the
+    // statistics darker in 21 of 24 views; with the hot spot's angular correlation in the
+    // stand's statistics instead of the crowns' geometric one they read 24.0 % off on average
+    // and 35.6 % at worst, darker in all 24. The bounds hold today's model, not issue 11's 2 %.
+    assert!(mean <= 0.10 && worst <= 0.25, "the stand's statistics light it {:.1} % off the near map on average, {:.1} % at worst", 100.0 * mean, 100.0 * worst);
 }

@@ -403,8 +403,13 @@ fn trees_are_lit_through_their_crowns_with_a_hot_spot_and_their_neighbours_shade
     let (lit, dark) = (mean_luma(&with_sun_behind), mean_luma(&against_sun));
     // Measured on lavapipe: 305 against 235 (1.30×).
     assert!(lit > 1.15 * dark, "the sunlit side with the hot spot ({lit:.0}) is brighter than the far side ({dark:.0})");
-    // The same tree with neighbours 3 m apart sees less sky below its top.
-    let side = view_from(&f.scene, DVec3::new(1.0, 0.2, 0.3));
+    // The same tree with neighbours 3 m apart sees less sky below its top, and less sun, seen
+    // from 30° above the horizon. Measured: 202 against 218 (0.925). From 16° up it reads 206
+    // against 213 (0.969): so low the eye sees only the stand's top few metres, which the sun
+    // reaches through the gaps the eye looks down (the crowns' hot spot in
+    // `stand_statistics`); before that, the statistics shaded them through half the
+    // neighbours' depth and 16° read under 0.95.
+    let side = view_from(&f.scene, DVec3::new(1.0, 0.2, 0.6));
     let alone = mean_luma(&render(&f, TreeMode::Hybrid, &side));
     f.scene.trees[0].spacing_m = 3.0;
     let in_forest = mean_luma(&render(&f, TreeMode::Hybrid, &side));

@@ -456,13 +456,15 @@ impl Renderer {
     /// of a new map when nothing can be sampled).
     fn plan_shadows(&mut self, scene: &Scene, input: &FrameInput, size: (u32, u32)) -> [Option<shadow_job::ShadowJob>; shadow::CASCADES] {
         // The far cascade spans the streamed forest (or 400 m) each side of the camera, the
-        // near one 300 m, inside it (less what a kept map may lag).
+        // near one `near_shadow_m` (300 m by default), inside it (less what a kept map may
+        // lag); 0 m: none.
         let reach = if scene.streams_forest() { self.settings.forest_distance_m } else { 400.0 };
         // The far map is sampled only within its held square (see `held_half_side`), which
         // must span the reach.
         let held = shadow_cache::held_half_side();
         let far = 2.0 * reach.clamp(100.0, 3_000.0) / held;
-        let extents = [far.min(600.0), far];
+        let near = 2.0 * self.settings.near_shadow_m;
+        let extents = [far.min(near), far];
         let depth = far + 2_000.0;
         let sun = input.sun.direction();
         // The maps are centred on the ground under the camera, not on the camera: from the
@@ -478,7 +480,7 @@ impl Renderer {
         let mut jobs = [None, None];
         for (k, extent) in extents.into_iter().enumerate() {
             let wanted = shadow_cache::CascadeKey::wanted(nadir, sun, extent, depth).casting_up_to(tallest);
-            self.cascades_used[k] = k + 1 == shadow::CASCADES || sees_ground_inside(scene, input, size, self.settings.draw_distance_m, &wanted);
+            self.cascades_used[k] = k + 1 == shadow::CASCADES || extent > 0.0 && sees_ground_inside(scene, input, size, self.settings.draw_distance_m, &wanted);
             if self.cascades_used[k] {
                 let bands = wanted.refresh_bands(per_frame, shadow::REFRESH_BANDS[k]);
                 // A refresh's bands share its trees out evenly rather than its rows, so that no

@@ -294,6 +294,13 @@ pub struct RenderDesc {
     /// [0, 100000]; 0 draws none of it. Default: 1500.
     #[serde(default = "default_forest_distance_m", deserialize_with = "check::forest_distance_m")]
     pub forest_distance_m: f64,
+    /// The near shadow map reaches this far each side of the ground under the camera, metres,
+    /// in [0, 1500]: within it trees and ground take their shadows, the shade between
+    /// neighbouring trees included, from that map; beyond it from the far map (hills, placed
+    /// trees) and the stand's statistics. A quality/cost knob: 0 draws no near map. It is no
+    /// wider than the far map. Default: 300.
+    #[serde(default = "default_near_shadow_m", deserialize_with = "check::near_shadow_m")]
+    pub near_shadow_m: f64,
     /// How trees are drawn: Geometry, Billboard, Iterative, Raycast or Hybrid. Default: Hybrid.
     #[serde(default)]
     pub trees: TreeMode,
@@ -363,6 +370,9 @@ fn default_fov_y_deg() -> f64 {
 fn default_forest_distance_m() -> f64 {
     1_500.0
 }
+fn default_near_shadow_m() -> f64 {
+    300.0
+}
 fn default_visibility_m() -> f64 {
     40_000.0
 }
@@ -378,6 +388,7 @@ impl Default for RenderDesc {
             visibility_m: default_visibility_m(),
             exposure: 1.0,
             forest_distance_m: default_forest_distance_m(),
+            near_shadow_m: default_near_shadow_m(),
             trees: TreeMode::default(),
             impostor: ImpostorParams::default(),
             tree_light: TreeLightDesc::default(),
