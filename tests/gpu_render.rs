@@ -538,29 +538,31 @@ fn reflectance_from_above(scene: &Scene) -> f64 {
     seen_reflectance(scene, &render(scene, &input(camera, sun)), &sun, false)
 }
 
+/// Flat ground at 100 m under `sun` with the `demo` scene's species and render settings, haze
+/// off, and no forest yet.
+fn flat_ground_with_species_of(demo: &Scene, sun: SunPath) -> Scene {
+    let hm = Heightmap::from_rows_north_first(2, 2, &[100.0; 4], DVec2::ZERO, DVec2::splat(6_000.0));
+    let mut scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun, demo.render.clone());
+    scene.species = demo.species.clone();
+    scene.render.visibility_m = 1.0e7;
+    scene
+}
+
+/// A stand of the `demo` scene's species `k` at its demo height, `density_per_m2` trees a
+/// square metre everywhere.
+fn stand_of(demo: &Scene, k: usize, density_per_m2: f64) -> sylva::forest::scatter::ScatterLayer {
+    let height_m = demo.forest.iter().find(|l| l.species == k).map_or(20.0, |l| l.height_m);
+    sylva::forest::scatter::ScatterLayer { species: k, density_per_m2, slope_deg: (0.0, 90.0), altitude_m: (0.0, 1_000.0), mask: None, height_m, height_variation: 0.2, seed: 9 + k as u64 }
+}
+
 #[test]
 fn a_dense_stand_of_each_demo_species_reflects_like_a_forest_near_and_far() {
     // The demo's species, each in a stand of 300 trees/ha on flat ground, haze off.
     let demo = demo_scene();
-    let hm = Heightmap::from_rows_north_first(2, 2, &[100.0; 4], DVec2::ZERO, DVec2::splat(6_000.0));
-    let mut scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun_at(180.0, 70.0), demo.render.clone());
-    scene.species = demo.species.clone();
-    scene.render.visibility_m = 1.0e7;
-    scene.render.forest_distance_m = 1_500.0;
+    let mut scene = flat_ground_with_species_of(&demo, sun_at(180.0, 70.0));
     let mut figures = Vec::new();
     for (k, species) in demo.species.iter().enumerate() {
-        let mut layer = sylva::forest::scatter::ScatterLayer {
-            species: k,
-            density_per_m2: 0.03,
-            slope_deg: (0.0, 90.0),
-            altitude_m: (0.0, 1_000.0),
-            mask: None,
-            height_m: demo.forest.iter().find(|l| l.species == k).map_or(20.0, |l| l.height_m),
-            height_variation: 0.2,
-            seed: 9,
-        };
-        layer.seed += k as u64;
-        scene.forest = vec![layer];
+        scene.forest = vec![stand_of(&demo, k, 0.03)];
         // Near: every tree in view an impostor under the near shadow cascade; far: every tree
         // beyond the impostors' reach, drawn by the terrain's canopy layer.
         scene.render.forest_distance_m = 1_500.0;
@@ -662,18 +664,14 @@ fn beyond_the_near_shadow_map_the_stand_statistics_light_a_stand_as_the_map_does
     // the stand's statistics, as every tree past the map's reach is (and the canopy layer).
     // Where the two disagree a flight over the forest sees a ring at the map's edge.
     let demo = demo_scene();
-    let hm = Heightmap::from_rows_north_first(2, 2, &[100.0; 4], DVec2::ZERO, DVec2::splat(6_000.0));
-    let mut scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun_at(180.0, 45.0), demo.render.clone());
-    scene.species = demo.species.clone();
-    scene.render.visibility_m = 1.0e7;
+    let mut scene = flat_ground_with_species_of(&demo, sun_at(180.0, 45.0));
     // (camera height above the ground, pitch, sun elevation, sun azimuth; the camera looks
     // north, so a sun at azimuth 180° lights the trees from behind it, 0° from ahead)
     let views = [(250.0, -90.0, 70.0, 180.0), (150.0, -45.0, 45.0, 180.0), (150.0, -45.0, 45.0, 0.0), (150.0, -45.0, 45.0, 90.0), (100.0, -30.0, 20.0, 180.0), (100.0, -30.0, 20.0, 0.0)];
     let mut errors = Vec::new();
     for (k, species) in demo.species.iter().enumerate() {
         for density_per_m2 in [0.03, 0.01] {
-            let height_m = demo.forest.iter().find(|l| l.species == k).map_or(20.0, |l| l.height_m);
-            scene.forest = vec![sylva::forest::scatter::ScatterLayer { species: k, density_per_m2, slope_deg: (0.0, 90.0), altitude_m: (0.0, 1_000.0), mask: None, height_m, height_variation: 0.2, seed: 9 + k as u64 }];
+            scene.forest = vec![stand_of(&demo, k, density_per_m2)];
             for &(above_m, pitch_deg, elevation_deg, azimuth_deg) in &views {
                 let sun = SunPosition { azimuth_deg, elevation_deg };
                 let camera = CameraPose { position: DVec3::new(3_000.0, 3_000.0, 100.0 + above_m), heading_deg: 0.0, pitch_deg, roll_deg: 0.0 };
