@@ -690,7 +690,7 @@ fn beyond_the_near_shadow_map_the_stand_statistics_light_a_stand_as_the_map_does
     let worst = errors.iter().fold(0.0f64, |w, e| w.max(e.abs()));
     eprintln!("statistics against the near map: mean {:.1} %, worst {:.1} %", 100.0 * mean, 100.0 * worst);
     // Measured: mean 7.5 %, worst 19.0 % (spruce, 300/ha, a sun 20° high ahead), the
-    // statistics darker in 21 of 24 views; with the hot spot's angular correlation in the
+    // statistics darker in 20 of 24 views; with the hot spot's angular correlation in the
     // stand's statistics instead of the crowns' geometric one they read 24.0 % off on average
     // and 35.6 % at worst, darker in all 24. The bounds hold today's model, not issue 11's 2 %.
     assert!(mean <= 0.10 && worst <= 0.25, "the stand's statistics light it {:.1} % off the near map on average, {:.1} % at worst", 100.0 * mean, 100.0 * worst);
