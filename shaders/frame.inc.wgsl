@@ -129,7 +129,7 @@ fn cascade_visibility_at(p_near: vec3<f32>, p_far: vec3<f32>, p_far_read: vec3<f
 // exp(-k·z/h) at each height, is taken off (at most the smaller depth, so the sun never sees
 // a point better than the eye does): along δ, min(τ_v, τ_l)·(δ/h)·`shared_path`(k·δ/h).
 // Averaged over the points the eye sees, the shared part evaluated at their mean depth δ̄
-// (within 6 % of the integral over τ from 0.3 to 30 and k from 0 to 100): x, the sun's share,
+// (within 6.2 % of the integral over τ from 0.3 to 30 and k from 0 to 100): x, the sun's share,
 // τ_v/(τ_v+τ_l') with τ_l' the sun's depth less the shared part, for a deep canopy, the whole
 // crown's mean for a sparse one, and all of it where the rays coincide; y, δ̄ / h, for the
 // neighbours' share of the sky.

@@ -695,3 +695,100 @@ fn beyond_the_near_shadow_map_the_stand_statistics_light_a_stand_as_the_map_does
     // and 35.6 % at worst, darker in all 24. The bounds hold today's model, not issue 11's 2 %.
     assert!(mean <= 0.10 && worst <= 0.25, "the stand's statistics light it {:.1} % off the near map on average, {:.1} % at worst", 100.0 * mean, 100.0 * worst);
 }
+
+/// The text of WGSL function `name` in `source`, from `fn name(` to its closing brace.
+fn wgsl_function(source: &str, name: &str) -> String {
+    let start = source.find(&format!("fn {name}(")).unwrap_or_else(|| panic!("no fn {name}"));
+    let mut depth = 0;
+    for (i, c) in source[start..].char_indices() {
+        match c {
+            '{' => depth += 1,
+            '}' if depth == 1 => return source[start..=start + i].to_owned(),
+            '}' => depth -= 1,
+            _ => {}
+        }
+    }
+    panic!("fn {name} has no end")
+}
+
+/// Runs frame.inc.wgsl's `stand_statistics` and `stand_floor_lit` (the shader file's own text)
+/// on the GPU for each (τ_v, τ_l, k): the sun's share and mean depth of the crown points seen,
+/// and the floor's sun share.
+fn stand_statistics_on_gpu(cases: &[[f32; 4]]) -> Vec<[f32; 4]> {
+    use wgpu::util::DeviceExt;
+    let frame = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders/frame.inc.wgsl")).unwrap();
+    let functions: Vec<String> = ["stand_statistics", "shared_path", "stand_floor_lit"].iter().map(|f| wgsl_function(&frame, f)).collect();
+    let source = format!(
+        "{}\n@group(0) @binding(0) var<storage, read> cases: array<vec4<f32>>;\n@group(0) @binding(1) var<storage, read_write> results: array<vec4<f32>>;\n@compute @workgroup_size(64) fn main(@builtin(global_invocation_id) id: vec3<u32>) {{\n    if (id.x >= arrayLength(&cases)) {{ return; }}\n    let c = cases[id.x];\n    let s = stand_statistics(c.x, c.y, c.z);\n    results[id.x] = vec4<f32>(s.x, s.y, stand_floor_lit(c.x, c.y, c.z), 0.0);\n}}\n",
+        functions.join("\n")
+    );
+    let ctx = gpu();
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("stand statistics"), source: wgpu::ShaderSource::Wgsl(source.into()) });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor { label: None, layout: None, module: &module, entry_point: Some("main"), compilation_options: Default::default(), cache: None });
+    let input = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytemuck::cast_slice(cases), usage: wgpu::BufferUsages::STORAGE });
+    let bytes = std::mem::size_of_val(cases) as u64;
+    let output = device.create_buffer(&wgpu::BufferDescriptor { label: None, size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+    let readback = device.create_buffer(&wgpu::BufferDescriptor { label: None, size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[wgpu::BindGroupEntry { binding: 0, resource: input.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: output.as_entire_binding() }],
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups((cases.len() as u32).div_ceil(64), 1, 1);
+    }
+    encoder.copy_buffer_to_buffer(&output, 0, &readback, 0, bytes);
+    queue.submit([encoder.finish()]);
+    let slice = readback.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    let _ = device.poll(wgpu::PollType::wait_indefinitely());
+    let view = slice.get_mapped_range().unwrap();
+    bytemuck::cast_slice::<u8, [f32; 4]>(&view).to_vec()
+}
+
+#[test]
+fn the_stand_statistics_follow_the_crowns_hot_spot_integral() {
+    // The sun's share of the crown points the eye sees, by the integral the shader's closed
+    // form stands for (frame.inc.wgsl `stand_statistics`): over the depths z (tree heights)
+    // where the eye's ray first meets a crown, density τ_v·e^(−τ_v·z) on [0, 1], the chance
+    // that the sun's ray leaves the point too, exp(−τ_l·z + min(τ_v, τ_l)·∫0..z e^(−k·t) dt),
+    // over the chance that the eye sees a crown at all.
+    let integral = |tau_v: f64, tau_l: f64, k: f64| {
+        let steps = 4_000;
+        let shared = |z: f64| tau_v.min(tau_l) * if k > 1e-9 { (1.0 - (-k * z).exp()) / k } else { z };
+        let sum: f64 = (0..steps).map(|i| (f64::from(i) + 0.5) / f64::from(steps)).map(|z| tau_v * (-tau_v * z).exp() * (-tau_l * z + shared(z)).exp()).sum::<f64>() / f64::from(steps);
+        (sum / (1.0 - (-tau_v).exp()), (-tau_l + shared(1.0)).exp())
+    };
+    let depths = [0.3, 1.0, 2.0, 4.0, 8.0, 15.0, 30.0];
+    let ks = [0.0, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0];
+    let mut cases = Vec::new();
+    for v in depths {
+        for l in depths {
+            cases.extend(ks.map(|k| [v as f32, l as f32, k as f32, 0.0]));
+        }
+    }
+    let results = stand_statistics_on_gpu(&cases);
+    let mut worst = (0.0f64, [0.0f32; 4]);
+    for (c, r) in cases.iter().zip(&results) {
+        let (lit, floor) = integral(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
+        let error = (f64::from(r[0]) / lit - 1.0).abs();
+        if error > worst.0 {
+            worst = (error, *c);
+        }
+        assert!(r[0] <= 1.0 + 1e-5, "{c:?}: the sun sees more of the crowns ({}) than the eye", r[0]);
+        assert!((f64::from(r[2]) / floor - 1.0).abs() < 1e-3, "{c:?}: the floor's sun share {} against the integral's {floor}", r[2]);
+    }
+    eprintln!("stand_statistics against the integral: worst {:.2} % at (τ_v, τ_l, k) = {:?}", 100.0 * worst.0, &worst.1[..3]);
+    // Measured: 6.2 % at worst, at (8, 30, 30), the shared part taken at the points' mean
+    // depth where they spread deep (the closed form's one approximation).
+    assert!(worst.0 < 0.065, "stand_statistics {:.1} % off the integral at {:?}", 100.0 * worst.0, worst.1);
+    // Where the two rays run together (k = 0, the same depth both ways) the sun sees every point
+    // the eye sees.
+    let together = stand_statistics_on_gpu(&[[4.0, 4.0, 0.0, 0.0]]);
+    assert!((together[0][0] - 1.0).abs() < 1e-4, "the rays together: {}", together[0][0]);
+}
