@@ -77,8 +77,9 @@ fn across_the_band_the_radial_profile_follows_its_trend_and_the_range_does_not_c
     let reach = 3_000.0;
     let (ctx, stand, lightfields) = firs(reach);
     // Issue 11's acceptance, 300 firs/ha, the sun 45° high, front- and back-lit. Measured at
-    // 640 × 360: the band's rings within 1.94 and 1.96 % of the fit (ΔE₀₀ at most 0.26), the
-    // step across it +1.60 and +1.50 %. Before the canopy's crowns took the albedo and δ of
+    // 640 × 360: the band's rings within 1.61 and 1.44 % of the fit (ΔE₀₀ at most 0.25), the
+    // step across it +0.71 and +1.04 % (1.94 and 1.96 %, +1.60 and +1.50 % before the stand's
+    // statistics took the crowns' hot spot). Before the canopy's crowns took the albedo and δ of
     // the crown points the eye sees (`CrownLight::visible_crown`), the blocks' mean colours
     // differed by ΔE₀₀ 2.5 (the canopy redder: its albedo held the bark the tops hide).
     for (name, azimuth_deg) in [("front-lit", 180.0), ("back-lit", 0.0)] {

@@ -642,15 +642,9 @@ fn the_first_frame_draws_each_forest_pipeline_once_where_no_pixel_shows_it() {
 /// from the output, ÷ the sun's and the sky's irradiance on level ground: the stand's mean
 /// reflectance as seen.
 fn seen_reflectance(scene: &Scene, img: &image::RgbaImage, sun: &SunPosition, lower_half: bool) -> f64 {
-    let exposure = f64::from(lighting::BASE_EXPOSURE) * scene.render.exposure;
-    let decode = |v: u8| {
-        let c = f64::from(v) / 255.0;
-        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
-        -(1.0 - linear.min(0.999)).ln() / exposure
-    };
-    let rows = if lower_half { img.height() / 2 } else { 0 }..img.height();
-    let pixels: Vec<_> = rows.flat_map(|y| (0..img.width()).map(move |x| (x, y))).collect();
-    let radiance: f64 = pixels.iter().map(|&(x, y)| { let p = img.get_pixel(x, y); lighting::luminance([decode(p[0]), decode(p[1]), decode(p[2])]) }).sum::<f64>() / pixels.len() as f64;
+    let first = if lower_half { img.height() / 2 } else { 0 } as usize * img.width() as usize;
+    let pixels = &sylva::report::handover::radiance(img, scene)[first..];
+    let radiance = pixels.iter().map(|&p| lighting::luminance(p)).sum::<f64>() / pixels.len() as f64;
     let light = lighting::lighting(sun);
     let e = light.sun_irradiance * light.sun_dir.z + light.sky_irradiance;
     std::f64::consts::PI * radiance / lighting::luminance([f64::from(e.x), f64::from(e.y), f64::from(e.z)])
@@ -744,11 +738,8 @@ fn stand_statistics_on_gpu(cases: &[[f32; 4]]) -> Vec<[f32; 4]> {
     }
     encoder.copy_buffer_to_buffer(&output, 0, &readback, 0, bytes);
     queue.submit([encoder.finish()]);
-    let slice = readback.slice(..);
-    slice.map_async(wgpu::MapMode::Read, |r| r.unwrap());
-    let _ = device.poll(wgpu::PollType::wait_indefinitely());
-    let view = slice.get_mapped_range().unwrap();
-    bytemuck::cast_slice::<u8, [f32; 4]>(&view).to_vec()
+    let raw = sylva::gpu::read_rows(device, &readback, bytes as u32, bytes as u32, 1);
+    bytemuck::pod_collect_to_vec(&raw)
 }
 
 #[test]

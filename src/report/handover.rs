@@ -137,8 +137,8 @@ pub fn exposure(scene: &Scene) -> f64 {
     f64::from(crate::lighting::BASE_EXPOSURE) * scene.render.exposure
 }
 
-/// Each pixel's linear radiance before tone mapping, `scene`'s exposure undone.
-fn radiance(img: &image::RgbaImage, scene: &Scene) -> Vec<[f64; 3]> {
+/// Each pixel's linear radiance before tone mapping, `scene`'s exposure undone (row by row).
+pub fn radiance(img: &image::RgbaImage, scene: &Scene) -> Vec<[f64; 3]> {
     let exposure = exposure(scene);
     let decode = |v: u8| -(1.0 - f64::from(srgb_to_linear(v)).min(0.999)).ln() / exposure;
     img.pixels().map(|p| [decode(p[0]), decode(p[1]), decode(p[2])]).collect()
