@@ -128,7 +128,8 @@ struct StoredInstance {
     base: vec3<f32>,
     height: f32,
     yaw: vec2<f32>,
-    stand: vec2<f32>,
+    spacing: f32,
+    ground: u32,
 };
 
 // The light pass's inputs (group 1): the scene's depth, the billboards' ids and the species'
@@ -152,7 +153,7 @@ fn fs_card_light(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let p = frame.inv_view_proj * vec4<f32>(pixel.ndc, textureLoad(card_depth, texel, 0), 1.0);
     let rel = p.xyz / p.w;
     let stored = card_instances[id.x];
-    let inst = InstanceIn(stored.base, stored.height, stored.yaw, stored.stand);
+    let inst = InstanceIn(stored.base, stored.height, stored.yaw, stored.spacing, stored.ground);
     let sphere = instance_sphere(inst);
     let uv = unpack2x16unorm(id.z);
     let lod = bitcast<f32>(id.w);
@@ -168,9 +169,10 @@ fn fs_card_light(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     // reads as the canopy layer's crowns, lit on the side they show.
     let local = unrotate_yaw(rel - sphere.xyz, inst.yaw) / sphere.w + surface_offset(data.x, u32(view));
     let path = view_light_path(local, id.y >> 16u, lod).x * species.sphere.w;
-    let tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
+    let ground = unpack_ground(inst.ground);
+    let tree = vec3<f32>(inst.base.z + inst.height, inst.spacing, ground.z);
     let surface = sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw);
-    return light_point(albedo, clamp(data.y, 0.0, 1.0), surface, path, sphere.w, tree);
+    return light_point(albedo, clamp(data.y, 0.0, 1.0), surface, path, sphere.w, tree, ground);
 }
 
 // A billboard's shadow: where the view nearest the sun covers its silhouette card, which lies

@@ -150,13 +150,31 @@ fn shared_path(x: f32) -> f32 {
 }
 
 // k of `stand_statistics`: how far apart the rays to the eye (`to_eye`) and to the sun (`l`)
-// from a crown point run, per tree height climbed (Δ = |v_xy / v_z - l_xy / l_z|), in the
-// crowns' correlation length w. Two discs of diameter D shifted by d overlap by about
+// from a crown point run, per tree height climbed above ground of normal `n` (Δ = |v_xy·s_v
+// - l_xy·s_l|, s the `slab_path`s: |v_xy / v_z - l_xy / l_z| on flat ground), in the crowns'
+// correlation length w. Two discs of diameter D shifted by d overlap by about
 // 1 - (4/π)·d/D, which exp(-d/w) follows for w = π·D/4; D = 2h·√(a(0°)/π) from the crowns'
 // area from above, `area_top`, in tree heights squared: k = 2Δ / √(π·a(0°)).
-fn stand_separation(to_eye: vec3<f32>, l: vec3<f32>, area_top: f32) -> f32 {
-    let apart = length(to_eye.xy / max(to_eye.z, 0.05) - l.xy / max(l.z, 0.05));
+fn stand_separation(to_eye: vec3<f32>, l: vec3<f32>, n: vec3<f32>, area_top: f32) -> f32 {
+    let apart = length(to_eye.xy * slab_path(n, to_eye) - l.xy * slab_path(n, l));
     return 2.0 * apart * inverseSqrt(max(3.14159265 * area_top, 1e-6));
+}
+
+// The length of a ray along unit `dir` through a layer of crowns one tree height thick over
+// ground of normal `n`, in tree heights: the trees stand vertical, so the layer's top lies a
+// tree height above the ground straight up, and a ray climbs above the ground by n·dir / n.z
+// per unit length (Proland's shear of the canonical crown layer onto the slope; on flat
+// ground 1 / cos θ). The crowns' optical depth along `dir` is a(θ)·(h / s)² times this, a(θ)
+// the crowns' area seen along it. The 0.05 as the flat optical depths clamp cos θ.
+fn slab_path(n: vec3<f32>, dir: vec3<f32>) -> f32 {
+    return n.z / max(dot(n, dir), 0.05);
+}
+
+// The ground's unit normal under a tree from its instance's packed x and y
+// (src/render/forest/instances.rs `pack_normal_xy`); z is the rest, the ground facing up.
+fn unpack_ground(packed: u32) -> vec3<f32> {
+    let xy = unpack2x16snorm(packed);
+    return vec3<f32>(xy, sqrt(max(1.0 - dot(xy, xy), 0.0)));
 }
 
 // The forest floor's share of the sun beyond the near cascade, under a stand of depths tau_v

@@ -21,8 +21,10 @@ struct InstanceIn {
     @location(5) base: vec3<f32>,
     @location(6) height: f32,
     @location(7) yaw: vec2<f32>,
-    // x: spacing to the neighbours, metres (< 0: none); y: n.z of the ground under the tree.
-    @location(8) stand: vec2<f32>,
+    // Spacing to the neighbours, metres (< 0: none).
+    @location(8) spacing: f32,
+    // The ground's normal under the tree, packed (`unpack_ground`).
+    @location(9) ground: u32,
 };
 
 struct ProxyOut {
@@ -32,7 +34,8 @@ struct ProxyOut {
     @location(2) @interpolate(flat) radius: f32,
     @location(3) @interpolate(flat) yaw: vec2<f32>,
     @location(4) @interpolate(flat) lod: f32,
-    // x: camera-relative height of the tree's top; y, z: the instance's stand.
+    // x: camera-relative height of the tree's top; y: the spacing to its neighbours; z: the
+    // ground's normal's z, whose whole is `ground`.
     @location(5) @interpolate(flat) tree: vec3<f32>,
     // The baked views around the directions from the tree to the eye and to the sun, and
     // their weights: the same for every pixel of a tree, so found once per vertex.
@@ -40,6 +43,7 @@ struct ProxyOut {
     @location(7) @interpolate(flat) eye_weights: vec3<f32>,
     @location(8) @interpolate(flat) sun_views: vec3<u32>,
     @location(9) @interpolate(flat) sun_weights: vec3<f32>,
+    @location(10) @interpolate(flat) ground: vec3<f32>,
 };
 
 // Corner `k` (0..36) of the cube [-1, 1]^3, triangles counter-clockwise seen from outside.
@@ -83,7 +87,8 @@ fn proxy_vertex_seeing(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>, eye:
     out.radius = sphere.w;
     out.yaw = inst.yaw;
     out.lod = mip_level(sphere.xyz, sphere.w);
-    out.tree = vec3<f32>(inst.base.z + inst.height, inst.stand);
+    out.ground = unpack_ground(inst.ground);
+    out.tree = vec3<f32>(inst.base.z + inst.height, inst.spacing, out.ground.z);
     out.eye_views = eye.views;
     out.eye_weights = eye.weights;
     out.sun_views = sun.views;
@@ -295,20 +300,20 @@ fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
         path = light_path(local, sun_views, g_lod) * species.sphere.w;
     }
     var out: Shaded;
-    out.colour = light_point(albedo, occlusion, rel, path, in.radius, in.tree);
+    out.colour = light_point(albedo, occlusion, rel, path, in.radius, in.tree, in.ground);
     out.clip = frame.view_proj * vec4<f32>(in.centre + rotate_yaw(on_ray * in.radius, in.yaw), 1.0);
     return out;
 }
 
 // The lit, hazed colour of a tree point at camera-relative `rel` with its albedo, occlusion δ
 // and the sun's path through the crown (tree heights), of a tree of bounding radius `radius`
-// metres (`tree`: as `ProxyOut::tree`).
-fn light_point(albedo: vec3<f32>, occlusion: f32, rel: vec3<f32>, path: f32, radius: f32, tree: vec3<f32>) -> vec4<f32> {
+// metres (`tree`, `ground`: as `ProxyOut`'s).
+fn light_point(albedo: vec3<f32>, occlusion: f32, rel: vec3<f32>, path: f32, radius: f32, tree: vec3<f32>, ground: vec3<f32>) -> vec4<f32> {
     let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = rel + frame.sun_dir.xyz * (path * radius / species.sphere.w + 0.05 * radius);
     let height = radius / species.sphere.w;
-    let lit = stand_lighting(tree.x - rel.z, tree.y, height, entry, -normalize(rel));
+    let lit = stand_lighting(tree.x - rel.z, tree.y, height, entry, -normalize(rel), ground);
     let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, tree.z, lit.y, tree.y, lit.x);
     return vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
 }

@@ -126,20 +126,25 @@ fn view_light_path(p: vec3<f32>, v: u32, lod: f32) -> vec2<f32> {
 
 // The sun's visibility (x) and the depth below the tops for the sky's share (y, metres) of a
 // tree point `depth_m` below the top of a tree `height_m` tall in a stand `spacing_m` apart
-// (< 0: a tree alone), whose sun ray enters the crown at `entry`, seen along `to_eye`. The near
-// shadow cascade holds the neighbours' shade: there the point's own. Beyond it (the far map's
-// texels are metres across) the stand's expected shade and depth over the crown points the
-// eye sees (`stand_statistics`), which the terrain's canopy layer draws past the trees, so that
-// near and far read the same statistics; the far map's large shadows (hills) still apply.
-fn stand_lighting(depth_m: f32, spacing_m: f32, height_m: f32, entry: vec3<f32>, to_eye: vec3<f32>) -> vec2<f32> {
+// (< 0: a tree alone) on ground of normal `ground`, whose sun ray enters the crown at `entry`,
+// seen along `to_eye`. The near shadow cascade holds the neighbours' shade: there the point's
+// own. Beyond it (the far map's texels are metres across) the stand's expected shade and depth
+// over the crown points the eye sees (`stand_statistics`), which the terrain's canopy layer
+// draws past the trees, so that near and far read the same statistics; the far map's large
+// shadows (hills) still apply.
+fn stand_lighting(depth_m: f32, spacing_m: f32, height_m: f32, entry: vec3<f32>, to_eye: vec3<f32>, ground: vec3<f32>) -> vec2<f32> {
     let map = map_visibility(entry);
     if (spacing_m <= 0.0) {
         return vec2<f32>(map.x, depth_m);
     }
     let per_stand = height_m * height_m / (spacing_m * spacing_m);
     let mu = clamp(to_eye.z, 0.0, 1.0);
-    let tau_v = max(species.area.x + mu * (species.area.y + mu * species.area.z), 0.0) / max(mu, 0.05) * per_stand;
-    let k = stand_separation(to_eye, frame.sun_dir.xyz, species.area.x + species.area.y + species.area.z);
-    let stats = stand_statistics(tau_v, species.params.w * per_stand, k);
+    // Both depths through the crown layer sheared onto the slope (`slab_path`); the sun's
+    // a(θ) / cos θ (species.params.w, src/render/forest/prepare.rs) is for flat ground.
+    let l = frame.sun_dir.xyz;
+    let tau_v = max(species.area.x + mu * (species.area.y + mu * species.area.z), 0.0) * slab_path(ground, to_eye) * per_stand;
+    let tau_l = species.params.w * max(l.z, 0.05) * slab_path(ground, l) * per_stand;
+    let k = stand_separation(to_eye, l, ground, species.area.x + species.area.y + species.area.z);
+    let stats = stand_statistics(tau_v, tau_l, k);
     return vec2<f32>(map.x * mix(stats.x, 1.0, map.y), mix(stats.y * height_m, depth_m, map.y));
 }

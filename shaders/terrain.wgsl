@@ -213,12 +213,14 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     let l = frame.sun_dir.xyz;
     // Optical depths of the crowns, the Boolean model's λ·a(θ) / cos θ per channel, summed:
     // the gap fraction along a direction is exp(-depth) (Bruneton & Neyret 2012, sec. 4;
-    // Nilson 1971).
+    // Nilson 1971). On a slope the crown layer is sheared onto the ground, 1 / cos θ becoming
+    // the ray's `slab_path` through it, as the impostors' `stand_lighting` takes it.
     let mu = clamp(to_eye.z, 0.0, 1.0);
     let seen = d * max(canopy.area[0] + mu * (canopy.area[1] + mu * canopy.area[2]), vec4<f32>(0.0));
     let seen_total = seen.x + seen.y + seen.z + seen.w;
-    let tau_v = seen_total / max(mu, 0.05);
-    let tau_l = dot(d, canopy.sun_depth);
+    let tau_v = seen_total * slab_path(n, to_eye);
+    // canopy.sun_depth holds a(θ_l) / cos θ_l (src/render/canopy.rs), for flat ground.
+    let tau_l = dot(d, canopy.sun_depth) * max(l.z, 0.05) * slab_path(n, l);
     let t_v = exp(-tau_v);
     let v_dot_l = clamp(dot(to_eye, l), -1.0, 1.0);
     // The crowns the eye sees, the channels in proportion to their visible area.
@@ -233,7 +235,7 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     // The crowns' own hot spot, f(v, l) = 1 - a1·(1 - exp(-a2·γ)), as `forest_radiance`'s.
     let correlation = exp(-frame.tree_light.z * acos(v_dot_l));
     let area_top = dot(share, canopy.area[0] + canopy.area[1] + canopy.area[2]);
-    let k = stand_separation(to_eye, l, area_top);
+    let k = stand_separation(to_eye, l, n, area_top);
     let floor_lit = map.x * mix(stand_floor_lit(tau_v, tau_l, k), 1.0, map.y);
     let sun = frame.sun_irradiance.rgb * (max(dot(n, l), 0.0) * floor_lit);
     let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth)));

@@ -39,6 +39,8 @@ struct ModelOut {
     @location(7) @interpolate(flat) tree: vec4<f32>,
     // Scene only: the tree's height, metres.
     @location(8) @interpolate(flat) height: f32,
+    // Scene only: the ground's normal under the tree.
+    @location(9) @interpolate(flat) ground: vec3<f32>,
 };
 
 // Albedo of a model fragment; false where the leaf texture cuts it out.
@@ -97,7 +99,8 @@ struct TreeInstanceIn {
     @location(5) base: vec3<f32>,
     @location(6) height: f32,
     @location(7) yaw: vec2<f32>,
-    @location(8) stand: vec2<f32>,
+    @location(8) spacing: f32,
+    @location(9) ground: u32,
 };
 
 @vertex
@@ -109,7 +112,8 @@ fn vs_scene(v: ModelIn, inst: TreeInstanceIn) -> ModelOut {
     out.local = (v.position - species.sphere.xyz) / species.sphere.w;
     out.yaw = inst.yaw;
     out.height = inst.height;
-    out.tree = vec4<f32>(inst.base.z + inst.height, inst.stand, mip_level(centre, species.sphere.w * inst.height));
+    out.ground = unpack_ground(inst.ground);
+    out.tree = vec4<f32>(inst.base.z + inst.height, inst.spacing, out.ground.z, mip_level(centre, species.sphere.w * inst.height));
     out.position = frame.view_proj * vec4<f32>(rel, 1.0);
     out.uv = v.uv;
     out.albedo = v.albedo;
@@ -187,7 +191,7 @@ fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
     let v_dot_l = dot(-normalize(in.rel_pos), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = in.rel_pos + frame.sun_dir.xyz * ((path + 0.05 * species.sphere.w) * in.height);
-    let lit = stand_lighting(in.tree.x - in.rel_pos.z, in.tree.y, in.height, entry, -normalize(in.rel_pos));
+    let lit = stand_lighting(in.tree.x - in.rel_pos.z, in.tree.y, in.height, entry, -normalize(in.rel_pos), in.ground);
     let radiance = forest_radiance(albedo, in.occlusion, path, v_dot_l, in.tree.z, lit.y, in.tree.y, lit.x);
     return vec4<f32>(tonemap(apply_haze(radiance, length(in.rel_pos))), 1.0);
 }

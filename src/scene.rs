@@ -64,8 +64,9 @@ pub struct Tree {
     /// Mean distance to its neighbours, metres, for the sky's occlusion between trees
     /// (1/√density); negative for a tree standing alone.
     pub spacing_m: f64,
-    /// z of the ground's normal under the tree, for the sky's occlusion by the slope.
-    pub ground_normal_z: f64,
+    /// The ground's unit normal under the tree: its z for the sky's occlusion by the slope,
+    /// all of it for the stand's depths along the eye and the sun, sheared onto the slope.
+    pub ground_normal: DVec3,
 }
 
 /// Everything needed to draw any frame of a scenario.
@@ -232,7 +233,7 @@ fn build_trees(scenario: &Scenario, terrain: &Terrain) -> Vec<Tree> {
                 height: t.height_m.unwrap_or(scenario.species[species].height_m),
                 yaw_deg: t.yaw_deg,
                 spacing_m: -1.0,
-                ground_normal_z: terrain.heightmap.slope_deg_at(xy).to_radians().cos(),
+                ground_normal: terrain.heightmap.normal_at(xy),
             }
         })
         .collect()

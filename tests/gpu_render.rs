@@ -650,44 +650,87 @@ fn seen_reflectance(scene: &Scene, img: &image::RgbaImage, sun: &SunPosition, lo
     std::f64::consts::PI * radiance / lighting::luminance([f64::from(e.x), f64::from(e.y), f64::from(e.z)])
 }
 
-#[test]
-fn beyond_the_near_shadow_map_the_stand_statistics_light_a_stand_as_the_map_does() {
-    // Each demo species in a stand on flat ground, seen from low enough that the picture's
-    // lower half lies inside the near shadow map: lit once by that map (each tree point its
-    // own sun and its neighbours' shade) and once with no near map (`near_shadow_m: 0`), by
-    // the stand's statistics, as every tree past the map's reach is (and the canopy layer).
-    // Where the two disagree a flight over the forest sees a ring at the map's edge.
-    let demo = demo_scene();
-    let mut scene = flat_ground_with_species_of(&demo, sun_at(180.0, 45.0));
-    // (camera height above the ground, pitch, sun elevation, sun azimuth; the camera looks
-    // north, so a sun at azimuth 180° lights the trees from behind it, 0° from ahead)
-    let views = [(250.0, -90.0, 70.0, 180.0), (150.0, -45.0, 45.0, 180.0), (150.0, -45.0, 45.0, 0.0), (150.0, -45.0, 45.0, 90.0), (100.0, -30.0, 20.0, 180.0), (100.0, -30.0, 20.0, 0.0)];
+/// A view of `statistics_against_the_near_map`: the camera's height above the ground under it,
+/// its pitch, the sun's elevation and azimuth (the camera looks north, so a sun at azimuth 180°
+/// lights the trees from behind it, 0° from ahead).
+type StandView = (f64, f64, f64, f64);
+
+/// For each demo species at each density (trees a square metre) in `scene` and each view: the
+/// mean reflectance of the picture's lower half (inside the near shadow map) lit by the stand's
+/// statistics (`near_shadow_m: 0`, as every tree past the map's reach is, and the canopy
+/// layer), over the same lit by that map (each tree point its own sun and its neighbours'
+/// shade), less 1. Where the two disagree a flight over the forest sees a ring at the map's edge.
+fn statistics_against_the_near_map(demo: &Scene, scene: &mut Scene, densities: &[f64], views: &[StandView], label: &str) -> Vec<f64> {
+    let ground_m = scene.terrain.heightmap.height_at(DVec2::splat(3_000.0));
     let mut errors = Vec::new();
     for (k, species) in demo.species.iter().enumerate() {
-        for density_per_m2 in [0.03, 0.01] {
-            scene.forest = vec![stand_of(&demo, k, density_per_m2)];
-            for &(above_m, pitch_deg, elevation_deg, azimuth_deg) in &views {
+        for &density_per_m2 in densities {
+            scene.forest = vec![sylva::forest::scatter::ScatterLayer { altitude_m: (-10_000.0, 10_000.0), ..stand_of(demo, k, density_per_m2) }];
+            for &(above_m, pitch_deg, elevation_deg, azimuth_deg) in views {
                 let sun = SunPosition { azimuth_deg, elevation_deg };
-                let camera = CameraPose { position: DVec3::new(3_000.0, 3_000.0, 100.0 + above_m), heading_deg: 0.0, pitch_deg, roll_deg: 0.0 };
+                let camera = CameraPose { position: DVec3::new(3_000.0, 3_000.0, ground_m + above_m), heading_deg: 0.0, pitch_deg, roll_deg: 0.0 };
                 let mut seen = |near_shadow_m: f64| {
                     scene.render.near_shadow_m = near_shadow_m;
-                    seen_reflectance(&scene, &render(&scene, &input(camera, sun)), &sun, true)
+                    seen_reflectance(scene, &render(scene, &input(camera, sun)), &sun, true)
                 };
                 let (by_map, by_statistics) = (seen(300.0), seen(0.0));
                 let error = by_statistics / by_map - 1.0;
-                eprintln!("{} {:.0}/ha, {above_m} m up, pitch {pitch_deg}°, sun {elevation_deg}° at {azimuth_deg}°: by the near map {by_map:.4}, by the statistics {by_statistics:.4} ({:+.1} %)", species.name, density_per_m2 * 1e4, 100.0 * error);
+                eprintln!("{label}{} {:.0}/ha, {above_m} m up, pitch {pitch_deg}°, sun {elevation_deg}° at {azimuth_deg}°: by the near map {by_map:.4}, by the statistics {by_statistics:.4} ({:+.1} %)", species.name, density_per_m2 * 1e4, 100.0 * error);
                 errors.push(error);
             }
         }
     }
+    errors
+}
+
+/// The mean and the largest of `errors`' sizes.
+fn mean_and_worst(errors: &[f64]) -> (f64, f64) {
     let mean = errors.iter().map(|e| e.abs()).sum::<f64>() / errors.len() as f64;
-    let worst = errors.iter().fold(0.0f64, |w, e| w.max(e.abs()));
+    (mean, errors.iter().fold(0.0f64, |w, e| w.max(e.abs())))
+}
+
+#[test]
+fn beyond_the_near_shadow_map_the_stand_statistics_light_a_stand_as_the_map_does() {
+    // Each demo species in a stand on flat ground, seen from low enough that the picture's
+    // lower half lies inside the near shadow map.
+    let demo = demo_scene();
+    let mut scene = flat_ground_with_species_of(&demo, sun_at(180.0, 45.0));
+    let views = [(250.0, -90.0, 70.0, 180.0), (150.0, -45.0, 45.0, 180.0), (150.0, -45.0, 45.0, 0.0), (150.0, -45.0, 45.0, 90.0), (100.0, -30.0, 20.0, 180.0), (100.0, -30.0, 20.0, 0.0)];
+    let errors = statistics_against_the_near_map(&demo, &mut scene, &[0.03, 0.01], &views, "");
+    let (mean, worst) = mean_and_worst(&errors);
     eprintln!("statistics against the near map: mean {:.1} %, worst {:.1} %", 100.0 * mean, 100.0 * worst);
     // Measured: mean 7.5 %, worst 19.0 % (spruce, 300/ha, a sun 20° high ahead), the
     // statistics darker in 20 of 24 views; with the hot spot's angular correlation in the
     // stand's statistics instead of the crowns' geometric one they read 24.0 % off on average
     // and 35.6 % at worst, darker in all 24. The bounds hold today's model, not issue 11's 2 %.
     assert!(mean <= 0.10 && worst <= 0.25, "the stand's statistics light it {:.1} % off the near map on average, {:.1} % at worst", 100.0 * mean, 100.0 * worst);
+}
+
+#[test]
+fn on_a_slope_the_stand_statistics_shear_the_crowns_onto_the_ground_as_the_map_sees_them() {
+    // The same on ground sloped 25°, rising ahead of the camera (facing the sun behind it) and
+    // falling away (facing from it): the crowns' layer, sheared onto the slope, is thinner
+    // along a ray that meets the slope steeply and thicker along one that grazes it.
+    let demo = demo_scene();
+    let views = [(150.0, -45.0, 45.0, 180.0), (150.0, -45.0, 45.0, 0.0), (150.0, -60.0, 30.0, 90.0)];
+    let mut errors = Vec::new();
+    for slope_deg in [25.0f64, -25.0] {
+        let rise = 3_000.0 * slope_deg.to_radians().tan();
+        let (south, north) = ((100.0 - rise) as f32, (100.0 + rise) as f32);
+        let hm = Heightmap::from_rows_north_first(2, 2, &[north, north, south, south], DVec2::ZERO, DVec2::splat(6_000.0));
+        let mut scene = scene_of(Terrain::from_heightmap(hm, 32), (f64::from(south.min(north)), f64::from(south.max(north))), sun_at(180.0, 45.0), demo.render.clone());
+        scene.species = demo.species.clone();
+        scene.render.visibility_m = 1.0e7;
+        errors.extend(statistics_against_the_near_map(&demo, &mut scene, &[0.03], &views, &format!("slope {slope_deg:+}°: ")));
+    }
+    let (mean, worst) = mean_and_worst(&errors);
+    eprintln!("on slopes, statistics against the near map: mean {:.1} %, worst {:.1} %", 100.0 * mean, 100.0 * worst);
+    // Measured: mean 7.7 %, worst 31.6 % (spruce on the upslope under a sun 45° high ahead, 20°
+    // over the slope it lights, as the flat stand's worst is under a sun 20° high); with the
+    // flat ground's depths (1 / cos θ) they read 19.7 % off on average and 102 % at worst (the
+    // oak there, twice the map's light: the sun's path through the crowns taken 1.9 times too
+    // short). The bounds hold the flat stand's mean and today's worst, not issue 11's 2 %.
+    assert!(mean <= 0.10 && worst <= 0.35, "on slopes the stand's statistics light it {:.1} % off the near map on average, {:.1} % at worst", 100.0 * mean, 100.0 * worst);
 }
 
 /// The text of WGSL function `name` in `source`, from `fn name(` to its closing brace.

@@ -123,7 +123,9 @@ pub fn tile_trees(layer: &ScatterLayer, index: usize, hm: &Heightmap, tile: (i64
             continue;
         }
         let z = hm.height_at(xy);
-        let slope = hm.slope_deg_at(xy);
+        // As `Heightmap::slope_deg_at` and `normal_at`, from one gradient.
+        let gradient = hm.gradient_at(xy);
+        let slope = gradient.length().atan().to_degrees();
         if !(layer.altitude_m.0..=layer.altitude_m.1).contains(&z) || !(layer.slope_deg.0..=layer.slope_deg.1).contains(&slope) || hm.water_at(xy) {
             continue;
         }
@@ -139,7 +141,7 @@ pub fn tile_trees(layer: &ScatterLayer, index: usize, hm: &Heightmap, tile: (i64
             height: layer.height_m * (1.0 + layer.height_variation * (2.0 * grow - 1.0)),
             yaw_deg: yaw * 360.0,
             spacing_m: spacing,
-            ground_normal_z: slope.to_radians().cos(),
+            ground_normal: DVec3::new(-gradient.x, -gradient.y, 1.0).normalize(),
         });
     }
     out

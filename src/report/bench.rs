@@ -46,7 +46,7 @@ pub fn bench_scene(species: &Species, bake: BakeSettings, render: RenderDesc) ->
         frame_count: 1,
         render,
         species: vec![species.clone()],
-        trees: vec![Tree { species: 0, base: DVec3::ZERO, height: TREE_HEIGHT_M, yaw_deg: 0.0, spacing_m: -1.0, ground_normal_z: 1.0 }],
+        trees: vec![Tree { species: 0, base: DVec3::ZERO, height: TREE_HEIGHT_M, yaw_deg: 0.0, spacing_m: -1.0, ground_normal: DVec3::Z }],
         forest: Vec::new(),
         bake,
     }

@@ -222,14 +222,25 @@ impl Heightmap {
         g.x >= 0.0 && g.y >= 0.0 && g.x <= size.x && g.y <= size.y
     }
 
-    /// Slope in degrees at a world position: the samples' central-difference gradients
+    /// Height gradient at a world position: the samples' central-difference gradients
     /// interpolated bilinearly (clamped to the grid).
-    pub fn slope_deg_at(&self, world: DVec2) -> f64 {
+    pub fn gradient_at(&self, world: DVec2) -> DVec2 {
         let (i, j, fx, fy) = self.cell(world);
         let g = |di: usize, dj: usize| self.gradient(i + di, j + dj);
         let south = g(0, 0) * (1.0 - fx) + g(1, 0) * fx;
         let north = g(0, 1) * (1.0 - fx) + g(1, 1) * fx;
-        (south * (1.0 - fy) + north * fy).length().atan().to_degrees()
+        south * (1.0 - fy) + north * fy
+    }
+
+    /// Slope in degrees at a world position, from `gradient_at`.
+    pub fn slope_deg_at(&self, world: DVec2) -> f64 {
+        self.gradient_at(world).length().atan().to_degrees()
+    }
+
+    /// Unit surface normal at a world position, from `gradient_at`.
+    pub fn normal_at(&self, world: DVec2) -> glam::DVec3 {
+        let g = self.gradient_at(world);
+        glam::DVec3::new(-g.x, -g.y, 1.0).normalize()
     }
 
     /// The cell holding a world position and the position's fractions within it.
@@ -286,6 +297,11 @@ mod tests {
                 assert!((hm.normal(i, j) - want).length() < 1e-5, "({i},{j})");
                 assert!((hm.slope_deg(i, j) - want_slope).abs() < 1e-3);
             }
+        }
+        // Between the samples too, where the trees stand.
+        for xy in [DVec2::new(3.3, 4.4), DVec2::new(81.0, 77.7), DVec2::new(159.0, 1.0)] {
+            assert!((hm.normal_at(xy).as_vec3() - want).length() < 1e-5, "{xy}");
+            assert!((hm.slope_deg_at(xy) - want_slope).abs() < 1e-3, "{xy}");
         }
     }
 
