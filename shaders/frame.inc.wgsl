@@ -39,6 +39,8 @@ struct Frame {
     shadow_far_region: vec4<f32>,
     // xy: the picture's top left pixel in the target (its viewport's).
     pixel_origin: vec4<f32>,
+    // x: 1 / the haze's scale height; y: the height where its extinction is haze_per_m.
+    haze: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -254,10 +256,23 @@ fn sky_radiance(up: f32) -> vec3<f32> {
     return mix(frame.sky_horizon.rgb, frame.sky_zenith.rgb, pow(up, 0.45));
 }
 
-// Haze along a view ray, towards the horizon colour. Same as lighting::apply_haze.
-fn apply_haze(radiance: vec3<f32>, distance: f32) -> vec3<f32> {
-    let t = exp(-distance * frame.haze_per_m);
+// Haze along the view ray to camera-relative `rel`, towards the horizon colour. Same as
+// lighting::apply_haze.
+fn apply_haze(radiance: vec3<f32>, rel: vec3<f32>) -> vec3<f32> {
+    let t = haze_transmittance(rel);
     return radiance * t + frame.sky_horizon.rgb * (1.0 - t);
+}
+
+// The haze's transmittance along the view ray to camera-relative `rel`: Koschmieder's
+// extinction at the base height (frame.haze.y), falling as exp(-(z - base) / H) with height,
+// integrated along the ray: its mean density is (e^-b - e^-a) / (a - b), a and b the ends'
+// heights over the base in scale heights (no lower than 20 below it). Same as
+// lighting::haze_transmittance.
+fn haze_transmittance(rel: vec3<f32>) -> f32 {
+    let a = max((frame.camera_z - frame.haze.y) * frame.haze.x, -20.0);
+    let b = max(a + rel.z * frame.haze.x, -20.0);
+    let mean = select((exp(-b) - exp(-a)) / (a - b), exp(-0.5 * (a + b)), abs(a - b) < 1e-3);
+    return exp(-length(rel) * frame.haze_per_m * mean);
 }
 
 // Bruneton–Neyret lighting of a tree point (Fang et al. eq. 10–12; `visibility` is V(P_l),

@@ -315,7 +315,7 @@ fn light_point(albedo: vec3<f32>, occlusion: f32, rel: vec3<f32>, path: f32, rad
     let height = radius / species.sphere.w;
     let lit = stand_lighting(tree.x - rel.z, tree.y, height, entry, -normalize(rel), ground);
     let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, tree.z, lit.y, tree.y, lit.x);
-    return vec4<f32>(tonemap(apply_haze(radiance, length(rel))), 1.0);
+    return vec4<f32>(tonemap(apply_haze(radiance, rel)), 1.0);
 }
 
 // The tree's lit colour at pixel `in`, and where the ray meets it; discards where the pixel

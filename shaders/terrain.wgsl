@@ -311,5 +311,5 @@ fn fs_shade(pixel: FullScreenOut) -> @location(0) vec4<f32> {
         let water = smoothstep(0.4, 0.6, normal_water.w);
         radiance = mix(radiance, shade_water(-in.rel_pos / max(distance, 1e-3), visibility.x), water);
     }
-    return vec4<f32>(tonemap(apply_haze(radiance, distance)), 1.0);
+    return vec4<f32>(tonemap(apply_haze(radiance, in.rel_pos)), 1.0);
 }

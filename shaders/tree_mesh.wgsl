@@ -193,7 +193,7 @@ fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
     let entry = in.rel_pos + frame.sun_dir.xyz * ((path + 0.05 * species.sphere.w) * in.height);
     let lit = stand_lighting(in.tree.x - in.rel_pos.z, in.tree.y, in.height, entry, -normalize(in.rel_pos), in.ground);
     let radiance = forest_radiance(albedo, in.occlusion, path, v_dot_l, in.tree.z, lit.y, in.tree.y, lit.x);
-    return vec4<f32>(tonemap(apply_haze(radiance, length(in.rel_pos))), 1.0);
+    return vec4<f32>(tonemap(apply_haze(radiance, in.rel_pos)), 1.0);
 }
 
 // The sun's shadow map: the mesh seen from the sun, depth only; leaf cards keep their cut-out.

@@ -130,10 +130,31 @@ pub fn shade_water(light: &Lighting, to_eye: Vec3, sun_visible: f32) -> Vec3 {
     reflected + glitter + body
 }
 
-/// Haze along a view ray of `distance` metres (Koschmieder: contrast falls to 2% at the
-/// visibility distance).
-pub fn apply_haze(light: &Lighting, radiance: Vec3, distance: f32, visibility_m: f32) -> Vec3 {
-    let t = (-distance * 3.912 / visibility_m).exp();
+/// The haze's transmittance along a view ray from an eye at height `eye_z` to a point
+/// `rel_z` metres above it and `distance` metres away. At `base_m` the extinction is
+/// Koschmieder's 3.912 / `visibility_m` (contrast falls to 2 % at the visibility distance);
+/// it falls as exp(−(z − base) / H) with height z, H = `haze_height_m`, so the ray's optical
+/// depth is the extinction at its two ends' mean density over the segment,
+/// (e^−b − e^−a) / (a − b) with a, b the ends' heights over the base in H.
+/// Keep in sync with `haze_transmittance` in shaders/frame.inc.wgsl.
+pub fn haze_transmittance(visibility_m: f64, haze_height_m: f64, base_m: f64, eye_z: f64, rel_z: f64, distance: f64) -> f64 {
+    let (a, b) = haze_heights(haze_height_m, base_m, eye_z, rel_z);
+    let mean = if (a - b).abs() < 1e-3 { (-0.5 * (a + b)).exp() } else { ((-b).exp() - (-a).exp()) / (a - b) };
+    (-distance * 3.912 / visibility_m * mean).exp()
+}
+
+/// The heights of a view ray's two ends over the haze's base, in scale heights, no lower than
+/// 20 below it (where its density would overflow).
+fn haze_heights(haze_height_m: f64, base_m: f64, eye_z: f64, rel_z: f64) -> (f64, f64) {
+    let a = ((eye_z - base_m) / haze_height_m).max(-20.0);
+    let b = ((eye_z + rel_z - base_m) / haze_height_m).max(-20.0);
+    (a, b)
+}
+
+/// Haze of transmittance `t` (`haze_transmittance`) over `radiance`, towards the horizon's
+/// colour.
+pub fn apply_haze(light: &Lighting, radiance: Vec3, t: f64) -> Vec3 {
+    let t = t as f32;
     radiance * t + light.sky_horizon * (1.0 - t)
 }
 
@@ -254,9 +275,33 @@ mod tests {
     #[test]
     fn haze_tends_to_the_horizon_colour() {
         let l = at(40.0);
-        assert_eq!(apply_haze(&l, Vec3::ONE, 0.0, 1000.0), Vec3::ONE);
-        let far = apply_haze(&l, Vec3::ONE, 1.0e6, 1000.0);
+        assert_eq!(apply_haze(&l, Vec3::ONE, haze_transmittance(1000.0, 1500.0, 0.0, 0.0, 0.0, 0.0)), Vec3::ONE);
+        let far = apply_haze(&l, Vec3::ONE, haze_transmittance(1000.0, 1500.0, 0.0, 0.0, 0.0, 1.0e6));
         assert!((far - l.sky_horizon).abs().max_element() < 1e-6);
+    }
+
+    #[test]
+    fn haze_thins_with_height_as_its_density_integrates() {
+        // Along the ground at the base: Koschmieder's 2 % at the visibility.
+        assert!((haze_transmittance(10_000.0, 1_500.0, 200.0, 200.0, 0.0, 10_000.0) - 0.02).abs() < 1e-4);
+        // Level at one scale height up: e times thinner.
+        let level = haze_transmittance(10_000.0, 1_500.0, 200.0, 1_700.0, 0.0, 10_000.0);
+        assert!((level.ln() + 3.912 / std::f64::consts::E).abs() < 1e-3, "{level}");
+        // Straight down from 3 km to the base: the integral of the density, H·(1 − e^−2), over
+        // the path, by a numerical sum.
+        let steps = 10_000;
+        let sum: f64 = (0..steps).map(|i| (-(f64::from(i) + 0.5) / f64::from(steps) * 2.0).exp()).sum::<f64>() / f64::from(steps);
+        let down = haze_transmittance(10_000.0, 1_500.0, 0.0, 3_000.0, -3_000.0, 3_000.0);
+        assert!((down.ln() + 3.912 * 0.3 * sum).abs() < 1e-6, "{down}");
+        assert!((sum - (1.0 - (-2.0f64).exp()) / 2.0).abs() < 1e-6);
+        // Up and down the same segment alike; a large scale height is the uniform haze.
+        let up = haze_transmittance(10_000.0, 1_500.0, 0.0, 0.0, 3_000.0, 3_000.0);
+        assert!((up - down).abs() < 1e-12);
+        let uniform = haze_transmittance(10_000.0, 1.0e9, 0.0, 3_000.0, -3_000.0, 3_000.0);
+        assert!((uniform - (-3.912 * 0.3f64).exp()).abs() < 1e-6);
+        // Far from the base, no overflow: 100 km up looking down, and 40 km below it.
+        assert!(haze_transmittance(10_000.0, 1_500.0, 0.0, 100_000.0, -100_000.0, 100_000.0).is_finite());
+        assert!(haze_transmittance(10_000.0, 1_500.0, 0.0, -40_000.0, 0.0, 1_000.0).is_finite());
     }
 
     #[test]

@@ -137,25 +137,33 @@ fn srgb_encode(linear: f32) -> f32 {
 
 #[test]
 fn flat_ground_under_a_known_sun_has_the_known_colour() {
-    let hm = Heightmap::from_rows_north_first(1, 1, &[100.0], DVec2::ZERO, DVec2::splat(10_000.0));
-    let render_desc = RenderDesc { visibility_m: 1.0e6, ..RenderDesc::default() };
-    let sun = SunPosition { azimuth_deg: 180.0, elevation_deg: 30.0 };
-    let scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun_at(180.0, 30.0), render_desc.clone());
-    let camera = CameraPose { position: DVec3::new(5_000.0, 5_000.0, 600.0), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
-    let img = render(&scene, &input(camera, sun));
+    // (visibility, the haze's scale height, the camera's height above the ground): a clear
+    // day from 500 m; then a hazy one (5 km) seen from 3 km up, where the haze thins with
+    // height: the same uniform haze would leave 0.10 of the ground's light, the thinning one
+    // 0.48.
+    for (visibility_m, haze_height_m, above_m) in [(1.0e6, 1_500.0, 500.0), (5_000.0, 1_000.0, 3_000.0)] {
+        let hm = Heightmap::from_rows_north_first(1, 1, &[100.0], DVec2::ZERO, DVec2::splat(10_000.0));
+        let render_desc = RenderDesc { visibility_m, haze_height_m, ..RenderDesc::default() };
+        let sun = SunPosition { azimuth_deg: 180.0, elevation_deg: 30.0 };
+        let scene = scene_of(Terrain::from_heightmap(hm, 32), (100.0, 100.0), sun_at(180.0, 30.0), render_desc.clone());
+        let camera = CameraPose { position: DVec3::new(5_000.0, 5_000.0, 100.0 + above_m), heading_deg: 0.0, pitch_deg: -90.0, roll_deg: 0.0 };
+        let img = render(&scene, &input(camera, sun));
 
-    // The same light on the CPU: flat ground (n = z) at relative altitude 0, 500 m below.
-    let light = lighting::lighting(&sun);
-    let radiance = lighting::shade_terrain(&light, Vec3::Z, lighting::terrain_albedo(0.0, 1.0));
-    let hazed = lighting::apply_haze(&light, radiance, 500.0, render_desc.visibility_m as f32);
-    let display = lighting::tonemap(hazed, lighting::BASE_EXPOSURE);
-    let want: [f32; 3] = std::array::from_fn(|i| srgb_encode(display[i]) * 255.0);
-    let centre = img.get_pixel(SIZE.0 / 2, SIZE.1 / 2);
-    for i in 0..3 {
-        assert!((f32::from(centre[i]) - want[i]).abs() <= 1.5, "channel {i}: got {centre:?}, want {want:?}");
+        // The same light on the CPU: flat ground (n = z) at relative altitude 0, `above_m` below.
+        let light = lighting::lighting(&sun);
+        let radiance = lighting::shade_terrain(&light, Vec3::Z, lighting::terrain_albedo(0.0, 1.0));
+        let t = lighting::haze_transmittance(visibility_m, haze_height_m, 100.0, 100.0 + above_m, -above_m, above_m);
+        let display = lighting::tonemap(lighting::apply_haze(&light, radiance, t), lighting::BASE_EXPOSURE);
+        let want: [f32; 3] = std::array::from_fn(|i| srgb_encode(display[i]) * 255.0);
+        let centre = img.get_pixel(SIZE.0 / 2, SIZE.1 / 2);
+        for i in 0..3 {
+            assert!((f32::from(centre[i]) - want[i]).abs() <= 1.5, "{visibility_m} m visibility, {above_m} m up: channel {i}: got {centre:?}, want {want:?} (transmittance {t:.3})");
+        }
+        // Every pixel sees the same ground (haze differs by < 1 level from centre to corner).
+        if visibility_m > 1.0e5 {
+            assert!(img.pixels().all(|p| (0..3).all(|i| p[i].abs_diff(centre[i]) <= 1)), "uniform ground");
+        }
     }
-    // Every pixel sees the same ground (haze differs by < 1 level from centre to corner).
-    assert!(img.pixels().all(|p| (0..3).all(|i| p[i].abs_diff(centre[i]) <= 1)), "uniform ground");
 }
 
 /// A sea (terrain 10 m below its water level) seen under a known sun has the colour
@@ -166,8 +174,10 @@ fn flat_water_under_a_known_sun_has_the_known_colour() {
     let render_desc = RenderDesc { visibility_m: 1.0e6, ..RenderDesc::default() };
     let sun = SunPosition { azimuth_deg: 180.0, elevation_deg: 30.0 };
     let light = lighting::lighting(&sun);
+    // The water at 100 m, the haze's base at the terrain's lowest, 90 m.
     let want = |to_eye: Vec3, distance: f32| -> [f32; 3] {
-        let hazed = lighting::apply_haze(&light, lighting::shade_water(&light, to_eye, 1.0), distance, render_desc.visibility_m as f32);
+        let t = lighting::haze_transmittance(render_desc.visibility_m, render_desc.haze_height_m, 90.0, 100.0 + f64::from(distance * to_eye.z), -f64::from(distance * to_eye.z), f64::from(distance));
+        let hazed = lighting::apply_haze(&light, lighting::shade_water(&light, to_eye, 1.0), t);
         let display = lighting::tonemap(hazed, lighting::BASE_EXPOSURE);
         std::array::from_fn(|i| srgb_encode(display[i]) * 255.0)
     };

@@ -108,6 +108,8 @@ pub struct Renderer {
     forest: Option<forest::ForestPass>,
     /// The scattered forest's tiles near the camera.
     tiles: crate::forest::stream::TileCache,
+    /// The height where the haze is as thick as the visibility says: the terrain's lowest.
+    haze_base_m: f64,
     settings: RenderDesc,
     plan: RenderPlan,
     /// Kept to rebuild passes on a reload.
@@ -254,6 +256,7 @@ impl Renderer {
             canopy_map,
             forest,
             tiles: Default::default(),
+            haze_base_m: scene.height_range_m.0,
             settings,
             plan,
             frame_layout,
@@ -267,6 +270,7 @@ impl Renderer {
     fn rebuild_terrain(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene) {
         let canopy = canopy_layer(device, queue, &self.canopy_map, self.forest.as_ref());
         self.terrain = terrain::TerrainPass::new(device, queue, &self.frame_layout, self.color_format, &scene.terrain, scene.height_range_m, &self.shaders, canopy);
+        self.haze_base_m = scene.height_range_m.0;
     }
 
     /// Scatters every forest tile the camera of `input` needs at once, instead of a few a
@@ -499,7 +503,7 @@ impl Renderer {
     /// terrain chunks and the trees inside its rectangle.
     fn prepare_shadow_job(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), k: usize, job: &shadow_job::ShadowJob) {
         let camera = input.camera.position;
-        let mut sun_view = FrameUniforms::new(input, &self.settings, size);
+        let mut sun_view = FrameUniforms::new(input, &self.settings, size, self.haze_base_m);
         for (i, piece) in job.pieces().iter().enumerate() {
             sun_view.view_proj = piece.view_proj(&job.key, camera).as_mat4().to_cols_array_2d();
             queue.write_buffer(&self.shadow_frame_buffers[k * SHADOW_PIECES + i], 0, bytemuck::bytes_of(&sun_view));
@@ -525,7 +529,7 @@ impl Renderer {
 
     /// Writes the frame's uniforms, with `shadows` the cascades it samples.
     fn write_frame_uniforms(&self, queue: &wgpu::Queue, input: &FrameInput, targets: &RenderTargets<'_>, shadows: bool) {
-        let mut uniforms = FrameUniforms::new(input, &self.settings, targets.view_size());
+        let mut uniforms = FrameUniforms::new(input, &self.settings, targets.view_size(), self.haze_base_m);
         if let Some([x, y, _, _]) = targets.viewport {
             uniforms.pixel_origin = [x as f32, y as f32, 0.0, 0.0];
         }

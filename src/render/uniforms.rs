@@ -54,6 +54,9 @@ pub struct FrameUniforms {
     /// The picture's top left pixel in the target (its viewport's): dithers are fixed to the
     /// picture, so a view in a viewport is the picture it is alone.
     pub pixel_origin: [f32; 4],
+    /// The haze's height profile: 1 / its scale height (x) and the height where the extinction
+    /// is `haze_per_m` (y, the terrain's lowest), metres.
+    pub haze: [f32; 4],
 }
 
 fn vec4(v: Vec3) -> [f32; 4] {
@@ -75,7 +78,8 @@ pub fn culling_view_proj(input: &FrameInput, aspect: f64, far: f64) -> DMat4 {
 
 impl FrameUniforms {
     /// The uniforms for one frame of `size` pixels.
-    pub fn new(input: &FrameInput, settings: &RenderDesc, size: (u32, u32)) -> Self {
+    /// `haze_base_m`: the height where the haze is as thick as `settings.visibility_m` says.
+    pub fn new(input: &FrameInput, settings: &RenderDesc, size: (u32, u32), haze_base_m: f64) -> Self {
         let aspect = f64::from(size.0) / f64::from(size.1);
         let vp = view_proj(input, aspect);
         let light = lighting::lighting(&input.sun);
@@ -99,6 +103,7 @@ impl FrameUniforms {
             shadow_near_region: [0.0; 4],
             shadow_far_region: [0.0; 4],
             pixel_origin: [0.0; 4],
+            haze: [(1.0 / settings.haze_height_m) as f32, haze_base_m as f32, 0.0, 0.0],
         }
     }
 }

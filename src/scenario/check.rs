@@ -281,6 +281,7 @@ pub fn slope_range<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Err
 }
 bounded_f64!(forest_distance_m, 0.0, 100_000.0, false, "forest distance");
 bounded_f64!(near_shadow_m, 0.0, 1_500.0, false, "near shadow distance");
+bounded_f64!(haze_height_m, 100.0, 1.0e6, false, "haze scale height");
 bounded_f64!(far_distance_m, 1.0, 100_000.0, false, "far distance");
 bounded_f64!(far_below_px, 0.0, 4096.0, false, "far screen size");
 bounded_f64!(mid_below_px, 0.0, 4096.0, false, "mid screen size");

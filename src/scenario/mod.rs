@@ -284,9 +284,16 @@ pub struct RenderDesc {
     /// Vertical field of view in degrees, in [1, 150].
     #[serde(default = "default_fov_y_deg", deserialize_with = "check::fov_deg")]
     pub fov_y_deg: f64,
-    /// Meteorological visibility for the haze, metres, in [100, 1000000].
+    /// Meteorological visibility for the haze, metres, in [100, 1000000], at the terrain's
+    /// lowest height (`terrain.height_range_m`'s first).
     #[serde(default = "default_visibility_m", deserialize_with = "check::distance_m")]
     pub visibility_m: f64,
+    /// The haze's scale height, metres, in [100, 1000000]: it thins by a factor e for each
+    /// this much above the terrain's lowest height, as the aerosols of the lower atmosphere do
+    /// (1–2 km), so that a view down from altitude crosses less of it than one along the
+    /// ground. A large value makes it the same at every height. Default: 1500.
+    #[serde(default = "default_haze_height_m", deserialize_with = "check::haze_height_m")]
+    pub haze_height_m: f64,
     /// Exposure multiplier before tone mapping, in (0, 100].
     #[serde(default = "one", deserialize_with = "check::exposure")]
     pub exposure: f64,
@@ -376,6 +383,9 @@ fn default_near_shadow_m() -> f64 {
 fn default_visibility_m() -> f64 {
     40_000.0
 }
+fn default_haze_height_m() -> f64 {
+    1_500.0
+}
 
 impl Default for RenderDesc {
     fn default() -> Self {
@@ -386,6 +396,7 @@ impl Default for RenderDesc {
             lod_distance_m: default_lod_distance_m(),
             fov_y_deg: default_fov_y_deg(),
             visibility_m: default_visibility_m(),
+            haze_height_m: default_haze_height_m(),
             exposure: 1.0,
             forest_distance_m: default_forest_distance_m(),
             near_shadow_m: default_near_shadow_m(),
