@@ -269,8 +269,9 @@ fn apply_haze(radiance: vec3<f32>, rel: vec3<f32>) -> vec3<f32> {
 // heights over the base in scale heights (no lower than 20 below it). Same as
 // lighting::haze_transmittance.
 fn haze_transmittance(rel: vec3<f32>) -> f32 {
-    let a = max((frame.camera_z - frame.haze.y) * frame.haze.x, -20.0);
-    let b = max(a + rel.z * frame.haze.x, -20.0);
+    let eye = (frame.camera_z - frame.haze.y) * frame.haze.x;
+    let a = max(eye, -20.0);
+    let b = max(eye + rel.z * frame.haze.x, -20.0);
     let mean = select((exp(-b) - exp(-a)) / (a - b), exp(-0.5 * (a + b)), abs(a - b) < 1e-3);
     return exp(-length(rel) * frame.haze_per_m * mean);
 }
