@@ -170,7 +170,7 @@ fn fs_card_light(pixel: FullScreenOut) -> @location(0) vec4<f32> {
     let local = unrotate_yaw(rel - sphere.xyz, inst.yaw) / sphere.w + surface_offset(data.x, u32(view));
     let path = view_light_path(local, id.y >> 16u, lod).x * species.sphere.w;
     let ground = unpack_ground(inst.ground);
-    let tree = vec3<f32>(inst.base.z + inst.height, inst.spacing, ground.z);
+    let tree = vec2<f32>(inst.base.z + inst.height, inst.spacing);
     let surface = sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw);
     return light_point(albedo, clamp(data.y, 0.0, 1.0), surface, path, sphere.w, tree, ground);
 }

@@ -34,15 +34,15 @@ struct ProxyOut {
     @location(2) @interpolate(flat) radius: f32,
     @location(3) @interpolate(flat) yaw: vec2<f32>,
     @location(4) @interpolate(flat) lod: f32,
-    // x: camera-relative height of the tree's top; y: the spacing to its neighbours; z: the
-    // ground's normal's z, whose whole is `ground`.
-    @location(5) @interpolate(flat) tree: vec3<f32>,
+    // x: camera-relative height of the tree's top; y: the spacing to its neighbours.
+    @location(5) @interpolate(flat) tree: vec2<f32>,
     // The baked views around the directions from the tree to the eye and to the sun, and
     // their weights: the same for every pixel of a tree, so found once per vertex.
     @location(6) @interpolate(flat) eye_views: vec3<u32>,
     @location(7) @interpolate(flat) eye_weights: vec3<f32>,
     @location(8) @interpolate(flat) sun_views: vec3<u32>,
     @location(9) @interpolate(flat) sun_weights: vec3<f32>,
+    // The ground's normal under the tree.
     @location(10) @interpolate(flat) ground: vec3<f32>,
 };
 
@@ -88,7 +88,7 @@ fn proxy_vertex_seeing(inst: InstanceIn, sphere: vec4<f32>, rel: vec3<f32>, eye:
     out.yaw = inst.yaw;
     out.lod = mip_level(sphere.xyz, sphere.w);
     out.ground = unpack_ground(inst.ground);
-    out.tree = vec3<f32>(inst.base.z + inst.height, inst.spacing, out.ground.z);
+    out.tree = vec2<f32>(inst.base.z + inst.height, inst.spacing);
     out.eye_views = eye.views;
     out.eye_weights = eye.weights;
     out.sun_views = sun.views;
@@ -308,13 +308,13 @@ fn shade(in: ProxyOut, h: Hit, distant: bool) -> Shaded {
 // The lit, hazed colour of a tree point at camera-relative `rel` with its albedo, occlusion δ
 // and the sun's path through the crown (tree heights), of a tree of bounding radius `radius`
 // metres (`tree`, `ground`: as `ProxyOut`'s).
-fn light_point(albedo: vec3<f32>, occlusion: f32, rel: vec3<f32>, path: f32, radius: f32, tree: vec3<f32>, ground: vec3<f32>) -> vec4<f32> {
+fn light_point(albedo: vec3<f32>, occlusion: f32, rel: vec3<f32>, path: f32, radius: f32, tree: vec2<f32>, ground: vec3<f32>) -> vec4<f32> {
     let v_dot_l = dot(-normalize(rel), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = rel + frame.sun_dir.xyz * (path * radius / species.sphere.w + 0.05 * radius);
     let height = radius / species.sphere.w;
     let lit = stand_lighting(tree.x - rel.z, tree.y, height, entry, -normalize(rel), ground);
-    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, tree.z, lit.y, tree.y, lit.x);
+    let radiance = forest_radiance(albedo, occlusion, path, v_dot_l, ground.z, lit.y, tree.y, lit.x);
     return vec4<f32>(tonemap(apply_haze(radiance, rel)), 1.0);
 }
 

@@ -35,8 +35,8 @@ struct ModelOut {
     // Scene only: position in the light field's frame (bounding sphere = unit sphere).
     @location(5) local: vec3<f32>,
     @location(6) @interpolate(flat) yaw: vec2<f32>,
-    // Scene only: x camera-relative height of the tree's top, y spacing, z ground n.z, w mip.
-    @location(7) @interpolate(flat) tree: vec4<f32>,
+    // Scene only: x camera-relative height of the tree's top, y spacing, z mip level.
+    @location(7) @interpolate(flat) tree: vec3<f32>,
     // Scene only: the tree's height, metres.
     @location(8) @interpolate(flat) height: f32,
     // Scene only: the ground's normal under the tree.
@@ -70,7 +70,7 @@ fn vs_bake(v: ModelIn) -> ModelOut {
     out.rel_pos = vec3<f32>(0.0);
     out.local = p;
     out.yaw = vec2<f32>(1.0, 0.0);
-    out.tree = vec4<f32>(0.0);
+    out.tree = vec3<f32>(0.0);
     out.height = 1.0;
     return out;
 }
@@ -113,7 +113,7 @@ fn vs_scene(v: ModelIn, inst: TreeInstanceIn) -> ModelOut {
     out.yaw = inst.yaw;
     out.height = inst.height;
     out.ground = unpack_ground(inst.ground);
-    out.tree = vec4<f32>(inst.base.z + inst.height, inst.spacing, out.ground.z, mip_level(centre, species.sphere.w * inst.height));
+    out.tree = vec3<f32>(inst.base.z + inst.height, inst.spacing, mip_level(centre, species.sphere.w * inst.height));
     out.position = frame.view_proj * vec4<f32>(rel, 1.0);
     out.uv = v.uv;
     out.albedo = v.albedo;
@@ -186,13 +186,13 @@ fn fs_scene(in: ModelOut) -> @location(0) vec4<f32> {
         let to_centre = -rotate_yaw(in.local * radius, in.yaw);
         path = mapped_light_path(in.rel_pos, to_centre, radius) / in.height;
     } else {
-        path = light_path(in.local, sun_view_weights(in.yaw), in.tree.w) * species.sphere.w;
+        path = light_path(in.local, sun_view_weights(in.yaw), in.tree.z) * species.sphere.w;
     }
     let v_dot_l = dot(-normalize(in.rel_pos), frame.sun_dir.xyz);
     // V(P_l): the sun's visibility where its ray enters the crown, a little outside it.
     let entry = in.rel_pos + frame.sun_dir.xyz * ((path + 0.05 * species.sphere.w) * in.height);
     let lit = stand_lighting(in.tree.x - in.rel_pos.z, in.tree.y, in.height, entry, -normalize(in.rel_pos), in.ground);
-    let radiance = forest_radiance(albedo, in.occlusion, path, v_dot_l, in.tree.z, lit.y, in.tree.y, lit.x);
+    let radiance = forest_radiance(albedo, in.occlusion, path, v_dot_l, in.ground.z, lit.y, in.tree.y, lit.x);
     return vec4<f32>(tonemap(apply_haze(radiance, in.rel_pos)), 1.0);
 }
 

@@ -138,17 +138,12 @@ pub fn shade_water(light: &Lighting, to_eye: Vec3, sun_visible: f32) -> Vec3 {
 /// (e^−b − e^−a) / (a − b) with a, b the ends' heights over the base in H.
 /// Keep in sync with `haze_transmittance` in shaders/frame.inc.wgsl.
 pub fn haze_transmittance(visibility_m: f64, haze_height_m: f64, base_m: f64, eye_z: f64, rel_z: f64, distance: f64) -> f64 {
-    let (a, b) = haze_heights(haze_height_m, base_m, eye_z, rel_z);
-    let mean = if (a - b).abs() < 1e-3 { (-0.5 * (a + b)).exp() } else { ((-b).exp() - (-a).exp()) / (a - b) };
-    (-distance * 3.912 / visibility_m * mean).exp()
-}
-
-/// The heights of a view ray's two ends over the haze's base, in scale heights, no lower than
-/// 20 below it (where its density would overflow).
-fn haze_heights(haze_height_m: f64, base_m: f64, eye_z: f64, rel_z: f64) -> (f64, f64) {
+    // The ends' heights over the base in scale heights, no lower than 20 below it, where the
+    // density would overflow.
     let a = ((eye_z - base_m) / haze_height_m).max(-20.0);
     let b = ((eye_z + rel_z - base_m) / haze_height_m).max(-20.0);
-    (a, b)
+    let mean = if (a - b).abs() < 1e-3 { (-0.5 * (a + b)).exp() } else { ((-b).exp() - (-a).exp()) / (a - b) };
+    (-distance * 3.912 / visibility_m * mean).exp()
 }
 
 /// Haze of transmittance `t` (`haze_transmittance`) over `radiance`, towards the horizon's

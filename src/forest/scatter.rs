@@ -10,7 +10,7 @@
 //! kilometre within a percent or two of the requested one.
 
 use crate::scene::Tree;
-use crate::terrain::Heightmap;
+use crate::terrain::{normal_of, slope_deg_of, Heightmap};
 use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
@@ -123,9 +123,9 @@ pub fn tile_trees(layer: &ScatterLayer, index: usize, hm: &Heightmap, tile: (i64
             continue;
         }
         let z = hm.height_at(xy);
-        // As `Heightmap::slope_deg_at` and `normal_at`, from one gradient.
+        // `Heightmap::slope_deg_at` and `normal_at` from one gradient.
         let gradient = hm.gradient_at(xy);
-        let slope = gradient.length().atan().to_degrees();
+        let slope = slope_deg_of(gradient);
         if !(layer.altitude_m.0..=layer.altitude_m.1).contains(&z) || !(layer.slope_deg.0..=layer.slope_deg.1).contains(&slope) || hm.water_at(xy) {
             continue;
         }
@@ -141,7 +141,7 @@ pub fn tile_trees(layer: &ScatterLayer, index: usize, hm: &Heightmap, tile: (i64
             height: layer.height_m * (1.0 + layer.height_variation * (2.0 * grow - 1.0)),
             yaw_deg: yaw * 360.0,
             spacing_m: spacing,
-            ground_normal: DVec3::new(-gradient.x, -gradient.y, 1.0).normalize(),
+            ground_normal: normal_of(gradient),
         });
     }
     out

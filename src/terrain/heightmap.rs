@@ -201,13 +201,12 @@ impl Heightmap {
 
     /// Unit surface normal at sample (i, j).
     pub fn normal(&self, i: usize, j: usize) -> Vec3 {
-        let g = self.gradient(i, j);
-        glam::DVec3::new(-g.x, -g.y, 1.0).normalize().as_vec3()
+        normal_of(self.gradient(i, j)).as_vec3()
     }
 
     /// Slope at sample (i, j) in degrees from horizontal.
     pub fn slope_deg(&self, i: usize, j: usize) -> f64 {
-        self.gradient(i, j).length().atan().to_degrees()
+        slope_deg_of(self.gradient(i, j))
     }
 
     /// Normals of every sample, row-major like `heights`.
@@ -234,13 +233,12 @@ impl Heightmap {
 
     /// Slope in degrees at a world position, from `gradient_at`.
     pub fn slope_deg_at(&self, world: DVec2) -> f64 {
-        self.gradient_at(world).length().atan().to_degrees()
+        slope_deg_of(self.gradient_at(world))
     }
 
     /// Unit surface normal at a world position, from `gradient_at`.
     pub fn normal_at(&self, world: DVec2) -> glam::DVec3 {
-        let g = self.gradient_at(world);
-        glam::DVec3::new(-g.x, -g.y, 1.0).normalize()
+        normal_of(self.gradient_at(world))
     }
 
     /// The cell holding a world position and the position's fractions within it.
@@ -260,6 +258,16 @@ impl Heightmap {
         let north = h(0, 1) * (1.0 - fx) + h(1, 1) * fx;
         south * (1.0 - fy) + north * fy
     }
+}
+
+/// The slope in degrees from horizontal of ground with height gradient `g`.
+pub fn slope_deg_of(g: DVec2) -> f64 {
+    g.length().atan().to_degrees()
+}
+
+/// The unit normal of ground with height gradient `g`.
+pub fn normal_of(g: DVec2) -> glam::DVec3 {
+    glam::DVec3::new(-g.x, -g.y, 1.0).normalize()
 }
 
 #[cfg(test)]

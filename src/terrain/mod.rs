@@ -4,7 +4,7 @@ mod chunks;
 mod heightmap;
 
 pub use chunks::{ChunkDraw, ChunkLayout, Frustum, TemplateVertex};
-pub use heightmap::{Heightmap, HeightmapError, MAX_HEIGHTMAP_SIDE};
+pub use heightmap::{normal_of, slope_deg_of, Heightmap, HeightmapError, MAX_HEIGHTMAP_SIDE};
 
 use crate::scenario::TerrainDesc;
 use glam::DVec2;
