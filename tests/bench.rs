@@ -147,9 +147,30 @@ fn several_runs_keep_each_frames_fastest_and_the_work_of_one() {
 
 #[test]
 fn a_busy_machine_during_one_run_never_makes_an_unchanged_build_slower() {
-    // The baseline first, quiet; then the GPU is held from before the load starts until it
-    // stops, so that the load disturbs this test's run alone and no other test's.
-    let base = baseline();
+    let judged = |r: &(i32, serde_json::Value, String)| (r.0 == 0 || r.0 == 5) && r.1["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same" || r["verdict"] == "inconclusive");
+    let first = loaded_run_against(baseline(), "busy");
+    // As `.ci/run` does, a false verdict by time alone is measured once more. The quiet base
+    // is no shield from the host: on a shared CI host a neighbour once slowed the base's
+    // frames by 18-27 % while its calibration stayed within 5 %, and the loaded run read
+    // "faster". So the pair is measured anew, quiet base first; twice running, the load
+    // must not give a verdict.
+    let (code, cmp, out) = if !judged(&first) && first.1["counters_identical"] == true {
+        let quiet = bench(&root().join("scenarios/demo.ron"), &tmp("busy-base-confirm"));
+        loaded_run_against(&quiet, "busy-confirm")
+    } else {
+        first
+    };
+    assert!(code == 0 || code == 5, "same or inconclusive, never a regression: {out}");
+    assert!(no_row_slower(&cmp), "{out}");
+    // Nor any other false verdict: under load the gate says "inconclusive" or "same".
+    assert!(cmp["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same" || r["verdict"] == "inconclusive"), "{out}");
+    assert_eq!(cmp["counters_identical"], true, "load changes no counter: {out}");
+}
+
+/// The demo benched while two threads keep the machine's cores busy, compared against `base`
+/// into tmp(`name`). The GPU is held from before the load starts until it stops, so that the
+/// load disturbs this run alone and no other test's.
+fn loaded_run_against(base: &Path, name: &str) -> (i32, serde_json::Value, String) {
     let gpu = GPU.lock().unwrap_or_else(|e| e.into_inner());
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let busy: Vec<_> = (0..2)
@@ -164,16 +185,11 @@ fn a_busy_machine_during_one_run_never_makes_an_unchanged_build_slower() {
             })
         })
         .collect();
-    let loaded = bench_holding_the_gpu(&root().join("scenarios/demo.ron"), &tmp("busy"));
+    let loaded = bench_holding_the_gpu(&root().join("scenarios/demo.ron"), &tmp(name));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     busy.into_iter().for_each(|t| drop(t.join()));
     drop(gpu);
-    let (code, cmp, out) = compare(&loaded, base, &tmp("busy"));
-    assert!(code == 0 || code == 5, "same or inconclusive, never a regression: {out}");
-    assert!(no_row_slower(&cmp), "{out}");
-    // Nor any other false verdict: under load the gate says "inconclusive" or "same".
-    assert!(cmp["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same" || r["verdict"] == "inconclusive"), "{out}");
-    assert_eq!(cmp["counters_identical"], true, "load changes no counter: {out}");
+    compare(&loaded, base, &tmp(name))
 }
 
 /// The demo with its forest twice as dense.
