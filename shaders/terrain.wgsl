@@ -228,9 +228,11 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     let height = dot(share, canopy.height);
     // Beyond the near cascade the far map, which holds no scattered tree (the stand's shade
     // on its crowns and floor is `stand_statistics`'), is read where the sun's ray from the
-    // ground leaves the stand's tops: it holds what shades the stand from outside (hills),
-    // and a grazing sun finds there no acne of the ground's own depth.
-    let tops = in.shadow_far + (frame.shadow_far_view_proj * vec4<f32>(l * (height / max(l.z, 0.05)), 0.0)).xyz;
+    // ground leaves the stand's tops, a tree height above the ground under it (`slab_path`:
+    // on a slope rising towards the sun the ray climbs above the ground slower than on flat
+    // ground): it holds what shades the stand from outside (hills), and a grazing sun finds
+    // there no acne of the ground's own depth.
+    let tops = in.shadow_far + (frame.shadow_far_view_proj * vec4<f32>(l * (height * slab_path(n, l)), 0.0)).xyz;
     let map = cascade_visibility_at(in.shadow_near, in.shadow_far, tops);
     // The crowns' own hot spot, f(v, l) = 1 - a1·(1 - exp(-a2·γ)), as `forest_radiance`'s.
     let correlation = exp(-frame.tree_light.z * acos(v_dot_l));
@@ -238,7 +240,9 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     let k = stand_separation(to_eye, l, n, area_top);
     let floor_lit = map.x * mix(stand_floor_lit(tau_v, tau_l, k), 1.0, map.y);
     let sun = frame.sun_irradiance.rgb * (max(dot(n, l), 0.0) * floor_lit);
-    let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth)));
+    // The floor sees the sky through the gaps at 60° from its normal, the hemisphere's mean:
+    // a(60°) / cos 60° (canopy.sky_depth) times the sheared layer's n.z (`slab_path`).
+    let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth) * n.z));
     let floor = albedo * (sun + sky) / PI;
     let crown = seen_crown(tau_v, share);
     let own = crown_sunlit(to_eye, l, mu, dist, tau_v, share, pixel);
