@@ -5,6 +5,24 @@ fn vs_main(@builtin(vertex_index) index: u32) -> FullScreenOut {
     return full_screen_vertex(index);
 }
 
+// Open land's albedo: terrain.wgsl `terrain_albedo` on flat ground at the lowest altitude.
+const MEADOW: vec3<f32> = vec3<f32>(0.11, 0.15, 0.06);
+
+// What a view ray below the horizon that missed the terrain sees (it left the heightmap's
+// rectangle, or the eye is outside it): the land goes on, flat and open, at the terrain's
+// lowest height (the haze's base, frame.haze.y), lit by the sun unshadowed and by the sky and
+// seen through the haze, so that from high up the map's edge is a change of ground, not a
+// wall of sky. An eye below that height sees the haze darkening towards the nadir.
+fn beyond_the_map(dir: vec3<f32>) -> vec3<f32> {
+    let above = frame.camera_z - frame.haze.y;
+    // A ray that grazes the plane ends far out, where the haze has taken all of the ground.
+    let rel = dir * (max(above, 0.0) / max(-dir.z, 1e-4));
+    let ground = MEADOW * (frame.sun_irradiance.rgb * max(frame.sun_dir.z, 0.0) + frame.sky_irradiance.rgb) / 3.14159265;
+    let below = frame.sky_horizon.rgb * mix(1.0, 0.55, smoothstep(0.0, 0.4, -dir.z));
+    // A select, not a branch, on the uniform eye height (see UNIFORM_BRANCHES).
+    return select(below, apply_haze(ground, rel), above > 0.0);
+}
+
 // cos of the sun's angular radius (0.27 degrees, drawn a little larger to stay visible).
 const SUN_DISC_COS: f32 = 0.99996;
 
@@ -18,8 +36,7 @@ fn fs_main(in: FullScreenOut) -> @location(0) vec4<f32> {
     if (up >= 0.0) {
         radiance = sky_radiance(up);
     } else {
-        // Below the horizon (beyond the terrain): haze darkening towards the nadir.
-        radiance = frame.sky_horizon.rgb * mix(1.0, 0.55, smoothstep(0.0, 0.4, -up));
+        radiance = beyond_the_map(dir);
     }
     // clamp: a dot product of unit vectors can exceed 1 by rounding.
     let mu = clamp(dot(dir, frame.sun_dir.xyz), -1.0, 1.0);

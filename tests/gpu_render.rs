@@ -163,6 +163,15 @@ fn flat_ground_under_a_known_sun_has_the_known_colour() {
         if visibility_m > 1.0e5 {
             assert!(img.pixels().all(|p| (0..3).all(|i| p[i].abs_diff(centre[i]) <= 1)), "uniform ground");
         }
+        // Beyond the map's edge the land goes on, flat and open, at the terrain's lowest height
+        // (the sky pass's `beyond_the_map`): from as high above it, 10 km west of the map, the
+        // same colour. It was the haze's horizon colour, a wall of sky below the map's edge.
+        let outside = CameraPose { position: DVec3::new(-10_000.0, 5_000.0, 100.0 + above_m), ..camera };
+        let beyond = render(&scene, &input(outside, sun));
+        let centre = beyond.get_pixel(SIZE.0 / 2, SIZE.1 / 2);
+        for i in 0..3 {
+            assert!((f32::from(centre[i]) - want[i]).abs() <= 1.5, "{visibility_m} m visibility, {above_m} m up, beyond the map: channel {i}: got {centre:?}, want {want:?}");
+        }
     }
 }
 
