@@ -102,8 +102,9 @@ impl ShaderSet {
         unreachable!("a pipeline has at least one file")
     }
 
-    /// Rewrites the composed-source positions (`wgsl:LINE:COL`) in a validation message of the
-    /// pipeline it names (`label = 'NAME'`) as positions in the shader files.
+    /// Rewrites the composed-source positions (`wgsl:LINE:COL`, or `NAME:LINE:COL` from the
+    /// validator) in a validation message of the pipeline it names (`label = 'NAME'`) as
+    /// positions in the shader files.
     pub fn locate_in_message(&self, message: &str) -> String {
         let Some(name) = message.split("label = '").nth(1).and_then(|r| r.split('\'').next()).filter(|n| PIPELINES.contains(n)) else {
             return message.to_owned();
@@ -124,20 +125,24 @@ impl ShaderSet {
             }
             None => line.to_owned(),
         };
+        // The WGSL parser names the source `wgsl`, the validator by the module's label.
+        let markers = ["wgsl:".to_owned(), format!("{name}:")];
+        let next = |rest: &str| markers.iter().filter_map(|m| rest.find(m.as_str()).map(|at| (at, m.len()))).min();
         let mut out = String::with_capacity(line.len());
         let mut rest = line.as_str();
-        while let Some(at) = rest.find("wgsl:") {
+        while let Some((at, len)) = next(rest) {
             out.push_str(&rest[..at]);
-            let after = &rest[at + 5..];
+            let after = &rest[at + len..];
             let digits = after.find(|c: char| !c.is_ascii_digit()).unwrap_or(after.len());
+            let word_starts = rest[..at].chars().next_back().is_none_or(|c| !c.is_alphanumeric() && c != '_' && c != '.');
             match after[..digits].parse::<usize>() {
-                Ok(n) if after[digits..].starts_with(':') => {
+                Ok(n) if word_starts && after[digits..].starts_with(':') => {
                     let (file, file_line) = self.locate(name, n);
                     out.push_str(&format!("{file}:{file_line}"));
                     rest = &after[digits..];
                 }
                 _ => {
-                    out.push_str("wgsl:");
+                    out.push_str(&rest[at..at + len]);
                     rest = after;
                 }
             }
@@ -178,8 +183,14 @@ mod tests {
         let line = source.lines().position(|l| l.contains("fn fs_main(")).unwrap() + 1;
         let in_file = set.text("sky.wgsl").lines().position(|l| l.contains("fn fs_main(")).unwrap() + 1;
         assert_eq!(set.locate("sky", line), ("sky.wgsl", in_file));
-        let message = format!("In Device::create_shader_module, label = 'sky'\n  ┌─ wgsl:{line}:4\n{line} │ fn");
-        assert_eq!(set.locate_in_message(&message), format!("In Device::create_shader_module, label = 'sky'\n  ┌─ sky.wgsl:{in_file}:4\n{in_file:>w$} │ fn", w = line.to_string().len()));
+        // The parser's positions (`wgsl:`) and the validator's (the module's label).
+        for source_name in ["wgsl", "sky"] {
+            let message = format!("In Device::create_shader_module, label = 'sky'\n  ┌─ {source_name}:{line}:4\n{line} │ fn");
+            assert_eq!(set.locate_in_message(&message), format!("In Device::create_shader_module, label = 'sky'\n  ┌─ sky.wgsl:{in_file}:4\n{in_file:>w$} │ fn", w = line.to_string().len()));
+        }
+        // A word that only ends in the label is no position.
+        let message = "label = 'sky'\n  frame_sky:12:3 and sky.wgsl:4:1";
+        assert_eq!(set.locate_in_message(message), message);
     }
 
     #[test]
