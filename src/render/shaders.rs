@@ -125,7 +125,7 @@ impl ShaderSet {
             }
             None => line.to_owned(),
         };
-        // The WGSL parser names the source `wgsl`, the validator by the module's label.
+        // The WGSL parser names the source `wgsl`; the validator names it after the module's label.
         let markers = ["wgsl:".to_owned(), format!("{name}:")];
         let next = |rest: &str| markers.iter().filter_map(|m| rest.find(m.as_str()).map(|at| (at, m.len()))).min();
         let mut out = String::with_capacity(line.len());
