@@ -245,6 +245,10 @@ fn filtered_shadow(p: vec3<f32>, layer: i32, bias: f32, taps: u32) -> f32 {
     return lit / f32(taps);
 }
 
+// Open land's albedo at the terrain's lowest altitude: the valleys' meadows (terrain.wgsl
+// `terrain_albedo`) and the land beyond the heightmap (sky.wgsl `beyond_the_map`).
+const MEADOW_ALBEDO: vec3<f32> = vec3<f32>(0.11, 0.15, 0.06);
+
 // Display-linear tone mapping; the sRGB target encodes it. Same as lighting::tonemap.
 fn tonemap(x: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(1.0) - exp(-x * frame.exposure);

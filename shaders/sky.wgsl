@@ -5,9 +5,6 @@ fn vs_main(@builtin(vertex_index) index: u32) -> FullScreenOut {
     return full_screen_vertex(index);
 }
 
-// Open land's albedo: terrain.wgsl `terrain_albedo` on flat ground at the lowest altitude.
-const MEADOW: vec3<f32> = vec3<f32>(0.11, 0.15, 0.06);
-
 // What a view ray below the horizon that missed the terrain sees (it left the heightmap's
 // rectangle, or the eye is outside it): the land goes on, flat and open, at the terrain's
 // lowest height (the haze's base, frame.haze.y), lit by the sun unshadowed and by the sky and
@@ -17,7 +14,7 @@ fn beyond_the_map(dir: vec3<f32>) -> vec3<f32> {
     let above = frame.camera_z - frame.haze.y;
     // A ray that grazes the plane ends far out, where the haze has taken all of the ground.
     let rel = dir * (max(above, 0.0) / max(-dir.z, 1e-4));
-    let ground = MEADOW * (frame.sun_irradiance.rgb * max(frame.sun_dir.z, 0.0) + frame.sky_irradiance.rgb) / 3.14159265;
+    let ground = MEADOW_ALBEDO * (frame.sun_irradiance.rgb * max(frame.sun_dir.z, 0.0) + frame.sky_irradiance.rgb) / 3.14159265;
     let below = frame.sky_horizon.rgb * mix(1.0, 0.55, smoothstep(0.0, 0.4, -dir.z));
     // A select, not a branch, on the uniform eye height (see UNIFORM_BRANCHES).
     return select(below, apply_haze(ground, rel), above > 0.0);

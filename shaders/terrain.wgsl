@@ -169,14 +169,13 @@ const PI: f32 = 3.14159265;
 
 // Keep in sync with lighting::terrain_albedo.
 fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
-    let meadow = vec3<f32>(0.11, 0.15, 0.06);
     let forest = vec3<f32>(0.055, 0.085, 0.04);
     let high = vec3<f32>(0.16, 0.15, 0.11);
     let rock = vec3<f32>(0.20, 0.19, 0.17);
     let a = clamp(altitude, 0.0, 1.0);
     var by_altitude: vec3<f32>;
     if (a < 0.4) {
-        by_altitude = mix(meadow, forest, a / 0.4);
+        by_altitude = mix(MEADOW_ALBEDO, forest, a / 0.4);
     } else {
         by_altitude = mix(forest, high, (a - 0.4) / 0.6);
     }

@@ -147,7 +147,7 @@ fn several_runs_keep_each_frames_fastest_and_the_work_of_one() {
 
 #[test]
 fn a_busy_machine_during_one_run_never_makes_an_unchanged_build_slower() {
-    let judged = |r: &(i32, serde_json::Value, String)| (r.0 == 0 || r.0 == 5) && r.1["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same" || r["verdict"] == "inconclusive");
+    let judged = |r: &(i32, serde_json::Value, String)| (r.0 == 0 || r.0 == 5) && only_same_or_inconclusive(&r.1);
     let first = loaded_run_against(baseline(), "busy");
     // As `.ci/run` does, a false verdict by time alone is measured once more. The quiet base
     // is no shield from the host: on a shared CI host a neighbour once slowed the base's
@@ -163,8 +163,13 @@ fn a_busy_machine_during_one_run_never_makes_an_unchanged_build_slower() {
     assert!(code == 0 || code == 5, "same or inconclusive, never a regression: {out}");
     assert!(no_row_slower(&cmp), "{out}");
     // Nor any other false verdict: under load the gate says "inconclusive" or "same".
-    assert!(cmp["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same" || r["verdict"] == "inconclusive"), "{out}");
+    assert!(only_same_or_inconclusive(&cmp), "{out}");
     assert_eq!(cmp["counters_identical"], true, "load changes no counter: {out}");
+}
+
+/// Whether every row of a comparison is "same" or "inconclusive": no verdict either way.
+fn only_same_or_inconclusive(cmp: &serde_json::Value) -> bool {
+    cmp["rows"].as_array().unwrap().iter().all(|r| r["verdict"] == "same" || r["verdict"] == "inconclusive")
 }
 
 /// The demo benched while two threads keep the machine's cores busy, compared against `base`

@@ -108,8 +108,6 @@ pub struct Renderer {
     forest: Option<forest::ForestPass>,
     /// The scattered forest's tiles near the camera.
     tiles: crate::forest::stream::TileCache,
-    /// The height where the haze is as thick as the visibility says: the terrain's lowest.
-    haze_base_m: f64,
     settings: RenderDesc,
     plan: RenderPlan,
     /// Kept to rebuild passes on a reload.
@@ -256,7 +254,6 @@ impl Renderer {
             canopy_map,
             forest,
             tiles: Default::default(),
-            haze_base_m: scene.height_range_m.0,
             settings,
             plan,
             frame_layout,
@@ -270,7 +267,6 @@ impl Renderer {
     fn rebuild_terrain(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &Scene) {
         let canopy = canopy_layer(device, queue, &self.canopy_map, self.forest.as_ref());
         self.terrain = terrain::TerrainPass::new(device, queue, &self.frame_layout, self.color_format, &scene.terrain, scene.height_range_m, &self.shaders, canopy);
-        self.haze_base_m = scene.height_range_m.0;
     }
 
     /// Scatters every forest tile the camera of `input` needs at once, instead of a few a
@@ -368,7 +364,7 @@ impl Renderer {
         let shadows = scene.draws_trees() && crate::lighting::lighting(&input.sun).sun_irradiance.max_element() > 0.0;
         let size = targets.view_size();
         let jobs = if shadows { self.plan_shadows(scene, input, size) } else { [None, None] };
-        self.write_frame_uniforms(queue, input, targets, shadows);
+        self.write_frame_uniforms(queue, scene, input, targets, shadows);
         let terrain = self.terrain.prepare(queue, &scene.terrain, input, &self.settings, size, forest_fade(&self.settings, scene));
         let trees_drawn = self.prepare_forest(queue, scene, input, size);
         let mut passes = Vec::new();
@@ -446,7 +442,7 @@ impl Renderer {
         timer: Option<&mut GpuTimer>,
     ) -> u64 {
         // The trees alone carry no shadows: nothing else is drawn to cast them.
-        self.write_frame_uniforms(queue, input, targets, false);
+        self.write_frame_uniforms(queue, scene, input, targets, false);
         let drawn = self.prepare_forest(queue, scene, input, targets.view_size());
         if let Some(forest) = &mut self.forest {
             let probes = pass_probes(timer, ["forest", "forest_light"]);
@@ -503,7 +499,7 @@ impl Renderer {
     /// terrain chunks and the trees inside its rectangle.
     fn prepare_shadow_job(&mut self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, size: (u32, u32), k: usize, job: &shadow_job::ShadowJob) {
         let camera = input.camera.position;
-        let mut sun_view = FrameUniforms::new(input, &self.settings, size, self.haze_base_m);
+        let mut sun_view = FrameUniforms::new(input, &self.settings, size, scene.height_range_m.0);
         for (i, piece) in job.pieces().iter().enumerate() {
             sun_view.view_proj = piece.view_proj(&job.key, camera).as_mat4().to_cols_array_2d();
             queue.write_buffer(&self.shadow_frame_buffers[k * SHADOW_PIECES + i], 0, bytemuck::bytes_of(&sun_view));
@@ -528,8 +524,8 @@ impl Renderer {
     }
 
     /// Writes the frame's uniforms, with `shadows` the cascades it samples.
-    fn write_frame_uniforms(&self, queue: &wgpu::Queue, input: &FrameInput, targets: &RenderTargets<'_>, shadows: bool) {
-        let mut uniforms = FrameUniforms::new(input, &self.settings, targets.view_size(), self.haze_base_m);
+    fn write_frame_uniforms(&self, queue: &wgpu::Queue, scene: &Scene, input: &FrameInput, targets: &RenderTargets<'_>, shadows: bool) {
+        let mut uniforms = FrameUniforms::new(input, &self.settings, targets.view_size(), scene.height_range_m.0);
         if let Some([x, y, _, _]) = targets.viewport {
             uniforms.pixel_origin = [x as f32, y as f32, 0.0, 0.0];
         }

@@ -78,7 +78,8 @@ pub fn culling_view_proj(input: &FrameInput, aspect: f64, far: f64) -> DMat4 {
 
 impl FrameUniforms {
     /// The uniforms for one frame of `size` pixels.
-    /// `haze_base_m`: the height where the haze is as thick as `settings.visibility_m` says.
+    /// `haze_base_m`: the height where the haze is as thick as `settings.visibility_m` says (the
+    /// terrain's lowest, `Scene::height_range_m`'s first).
     pub fn new(input: &FrameInput, settings: &RenderDesc, size: (u32, u32), haze_base_m: f64) -> Self {
         let aspect = f64::from(size.0) / f64::from(size.1);
         let vp = view_proj(input, aspect);
