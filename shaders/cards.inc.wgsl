@@ -16,17 +16,12 @@ struct CardCorner {
 // Corner k of 4 of the card that holds the silhouette of view `v` of the instance with bounding
 // sphere `sphere`, in that view's plane through the sphere's centre: the plane the billboard
 // mode samples, so every ray through the card meets the view where the fragment shader reads
-// it. The card spans the extents of the tree's mip level and the next: a card reads one of the
-// two (`whole_level`). Every card pipeline places its corners here.
+// it. The card (`tapered_card_corner`) holds what the tree's mip level and the next can read as
+// tree: a card reads one of the two (`whole_level`). Every card pipeline places its corners here.
 fn card_corner(k: u32, inst: InstanceIn, sphere: vec4<f32>, v: u32) -> CardCorner {
     let lod = mip_level(sphere.xyz, sphere.w);
     let f = lf_views[v];
-    let e = extent_over_levels(v, lod);
-    let lo = e.xz;
-    // Both empty: a card of no area (lo > hi would span the square reversed).
-    let hi = max(e.yw, lo);
-    var corners = array<vec2<f32>, 4>(vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0), vec2(0.0, 1.0));
-    let c = mix(lo, hi, corners[k % 4u]);
+    let c = tapered_card_corner(v, lod, k);
     let local = c.x * f.right.xyz + c.y * f.up.xyz;
     var out: CardCorner;
     out.rel = sphere.xyz + rotate_yaw(local * sphere.w, inst.yaw);

@@ -18,6 +18,25 @@ struct ViewFrame {
 // (`silhouette_extent` in src/lightfield/textures.rs).
 @group(2) @binding(4) var<storage, read> lf_extents: array<vec4<f32>>;
 
+// Per view, then per mip level: the card a distant billboard of that level is drawn on, a
+// trapezoid in the view's plane holding what that level and the next can read as tree
+// (`TaperedCard` in src/lightfield/silhouette.rs): its bottom edge at up = y.x from right = x.x
+// to x.y, its top edge at y.y from x.z to x.w; all zero for none.
+struct TaperedCard {
+    x: vec4<f32>,
+    y: vec4<f32>,
+};
+@group(2) @binding(5) var<storage, read> lf_cards: array<TaperedCard>;
+
+// Corner k (of 4: bottom left, bottom right, top right, top left) of the card of view `v` for a
+// tree at level `lod`, in the view's plane (bounding radius 1).
+fn tapered_card_corner(v: u32, lod: f32, k: u32) -> vec2<f32> {
+    let levels = countTrailingZeros(species.counts.w) + 1u;
+    let card = lf_cards[v * levels + min(u32(lod), levels - 1u)];
+    var x = array<f32, 4>(card.x.x, card.x.y, card.x.w, card.x.z);
+    return vec2<f32>(x[k % 4u], select(card.y.x, card.y.y, (k % 4u) >= 2u));
+}
+
 // The extent of view `v` (as `lf_extents`) over the mip level of a tree at level `lod` and
 // the next: a tree read at either lies inside it. Empty (x > y) when both are.
 fn extent_over_levels(v: u32, lod: f32) -> vec4<f32> {

@@ -7,6 +7,7 @@ pub mod crown_light;
 mod crown_points;
 pub mod far_field;
 pub mod mesh_views;
+pub mod silhouette;
 pub mod textures;
 pub mod views;
 

@@ -4,6 +4,7 @@
 
 use super::bake::{self, BakeSettings, LightFieldBake, COLOR_FORMAT, DATA_FORMAT};
 use super::cache;
+use super::silhouette::{alpha_cut, silhouette_extent, ReadableRows, TaperedCard};
 use crate::forest::TreeModel;
 use bytemuck::{Pod, Zeroable};
 use half::f16;
@@ -18,33 +19,6 @@ struct ViewFrame {
     right: [f32; 4],
     up: [f32; 4],
     back: [f32; 4],
-}
-
-/// The lowest coverage any mip level counts as tree: `alpha_cut` in shaders/impostor.wgsl
-/// falls from 0.5 at level 0 to 0.15 from level 4 on. In 8-bit levels, rounded down.
-const LOWEST_ALPHA_CUT: u8 = 38;
-
-/// Where one mip level of one view (`side`² RGBA8 texels, row 0 at the top) can read as tree:
-/// the range of its texels with coverage at or above `LOWEST_ALPHA_CUT`, grown by half a texel
-/// (the reach of bilinear filtering), along the view's right and up axes in its plane with the
-/// bounding radius 1: (right_min, right_max, up_min, up_max). A filtered sample outside it
-/// mixes only texels below the cut, so it is below the cut too. Nothing at the cut gives an
-/// empty extent (min > max). Distant billboards and their shadow casters are drawn on cards of
-/// this extent instead of the sphere's square.
-pub fn silhouette_extent(color: &[u8], side: usize) -> [f32; 4] {
-    let (mut x0, mut x1, mut y0, mut y1) = (side, 0, side, 0);
-    for (k, texel) in color.chunks_exact(4).enumerate() {
-        if texel[3] >= LOWEST_ALPHA_CUT {
-            let (x, y) = (k % side, k / side);
-            (x0, x1, y0, y1) = (x0.min(x), x1.max(x + 1), y0.min(y), y1.max(y + 1));
-        }
-    }
-    if x0 >= x1 {
-        return [1.0, -1.0, 1.0, -1.0];
-    }
-    let at = |t: f32| (2.0 * t / side as f32 - 1.0).clamp(-1.0, 1.0);
-    let (x0, x1, y0, y1) = (x0 as f32 - 0.5, x1 as f32 + 0.5, y0 as f32 - 0.5, y1 as f32 + 0.5);
-    [at(x0), at(x1), -at(y1), -at(y0)]
 }
 
 /// How a light field was obtained.
@@ -226,6 +200,14 @@ pub fn bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
                 ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
                 count: None,
             },
+            // The billboards' tapered cards (`TaperedCard`); the fragment stage too, where
+            // tests/cards.rs clips square cards to them.
+            wgpu::BindGroupLayoutEntry {
+                binding: 5,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            },
         ],
     })
 }
@@ -252,7 +234,10 @@ impl LightFieldTextures {
         let lut: [f32; 256] = std::array::from_fn(|i| srgb_to_linear(i as u8));
         // Per view, then per mip level: where the level can read as tree.
         let mut extents: Vec<[f32; 4]> = Vec::with_capacity(views as usize * mip_levels as usize);
+        // Per view, then per mip level: the card of that level and the next.
+        let mut cards: Vec<TaperedCard> = Vec::with_capacity(views as usize * mip_levels as usize);
         for v in 0..views as usize {
+            let mut levels = Vec::with_capacity(mip_levels as usize);
             for (level, (side, color, data)) in view_levels(bake, v, &lut).into_iter().enumerate() {
                 let level = level as u32;
                 let write = |tex: &wgpu::Texture, bytes: &[u8]| {
@@ -266,7 +251,16 @@ impl LightFieldTextures {
                 write(&color_tex, &color);
                 extents.push(silhouette_extent(&color, side));
                 write(&data_tex, bytemuck::cast_slice(&data));
+                levels.push((side, color));
             }
+            // A tree at level lod in [l, l + 1) reads level l or the next, at the cut of its
+            // lod, at least the cut of l + 1.
+            cards.extend((0..levels.len()).map(|l| {
+                let cut = alpha_cut(l as f32 + 1.0);
+                let next = (l + 1).min(levels.len() - 1);
+                let (fine, coarse) = (&levels[l], &levels[next]);
+                TaperedCard::fit(&[&ReadableRows::of(&fine.1, fine.0, cut), &ReadableRows::of(&coarse.1, coarse.0, cut)])
+            }));
         }
         let frames: Vec<ViewFrame> = (0..views)
             .map(|v| {
@@ -283,6 +277,11 @@ impl LightFieldTextures {
         let extents = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("light field silhouettes"),
             contents: bytemuck::cast_slice(&extents),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let cards = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("light field cards"),
+            contents: bytemuck::cast_slice(&cards),
             usage: wgpu::BufferUsages::STORAGE,
         });
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
@@ -303,6 +302,7 @@ impl LightFieldTextures {
                 wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&sampler) },
                 wgpu::BindGroupEntry { binding: 3, resource: frames.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: extents.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: cards.as_entire_binding() },
             ],
         });
         let bytes = crate::gpu::texture_bytes(&color_tex) + crate::gpu::texture_bytes(&data_tex);
@@ -339,27 +339,5 @@ mod tests {
         // δ over coverage is the covered texel's own again.
         assert!((f16::from_bits(d[1]).to_f32() / (f32::from(c[3]) / 255.0) - 0.5).abs() < 0.01, "{d:?}");
         assert_eq!(linear_to_srgb(srgb_to_linear(200)), 200);
-    }
-
-    #[test]
-    fn a_silhouette_extent_bounds_the_covered_texels_in_the_views_plane() {
-        // 4×4 (texels 0.5 wide), covered at column 1 of row 0 (the top) and column 2 of row 1:
-        // right from -0.5 (the left edge of column 1) to 0.5, up from 0.0 (the bottom of row 1)
-        // to 1.0, each grown by half a texel (0.25), and clamped to the square.
-        let mut color = vec![0u8; 4 * 16];
-        color[4 + 3] = 255;
-        color[4 * (4 + 2) + 3] = LOWEST_ALPHA_CUT;
-        assert_eq!(silhouette_extent(&color, 4), [-0.75, 0.75, -0.25, 1.0]);
-        // Colour without coverage counts for nothing; a fully covered view spans the square.
-        let mut empty = vec![0u8; 4 * 16];
-        empty[0] = 255;
-        let e = silhouette_extent(&empty, 4);
-        assert!(e[0] > e[1] && e[2] > e[3], "{e:?}");
-        assert_eq!(silhouette_extent(&[255u8; 4 * 16], 4), [-1.0, 1.0, -1.0, 1.0]);
-        // Coverage below the lowest cut (0.15) never reads as tree at any level: not counted.
-        let mut faint = vec![0u8; 4 * 16];
-        faint[4 * 5 + 3] = LOWEST_ALPHA_CUT - 1;
-        let e = silhouette_extent(&faint, 4);
-        assert!(e[0] > e[1], "{e:?}");
     }
 }
