@@ -191,7 +191,7 @@ fn terrain_albedo(altitude: f32, slope_cos: f32) -> vec3<f32> {
 // - The forest floor, wherever the scatter puts trees (under the impostors too): the shadow
 //   maps where they hold it; beyond them, lit where the sun's ray misses the crowns (T_l),
 //   less the gaps it shares with the eye's ray (`stand_floor_lit`); it sees the sky
-//   through the gaps around it (the gap fraction at 60°, the hemisphere's mean).
+//   through the gaps around it, over the whole hemisphere (`floor_sky_share`).
 // - The crowns, lit by `forest_radiance` as the impostors are, with the albedo and δ of the
 //   crown points the eye sees in their light fields (`seen_crown`), the neighbours' shade
 //   and depth of `stand_statistics`, the far map's shade from outside the stand, and their
@@ -239,9 +239,10 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     let k = stand_separation(to_eye, l, n, area_top);
     let floor_lit = map.x * mix(stand_floor_lit(tau_v, tau_l, k), 1.0, map.y);
     let sun = frame.sun_irradiance.rgb * (max(dot(n, l), 0.0) * floor_lit);
-    // The floor sees the sky through the gaps at 60° from its normal, the hemisphere's mean:
-    // a(60°) / cos 60° (canopy.sky_depth) times the sheared layer's n.z (`slab_path`).
-    let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * exp(-dot(d, canopy.sky_depth) * n.z));
+    // The floor sees the sky through the gaps of the whole hemisphere (`floor_sky_share`),
+    // the crowns' vertical depth λ·a taken from their area at 60° (canopy.sky_depth holds
+    // a(60°) / cos 60°), times the sheared layer's n.z (`slab_path`).
+    let sky = frame.sky_irradiance.rgb * (0.5 * (1.0 + n.z) * floor_sky_share(0.5 * dot(d, canopy.sky_depth) * n.z));
     let floor = albedo * (sun + sky) / PI;
     let crown = seen_crown(tau_v, share);
     let own = crown_sunlit(to_eye, l, mu, dist, tau_v, share, pixel);
@@ -257,6 +258,17 @@ fn forest_on_ground(in: Ground, n: vec3<f32>, albedo: vec3<f32>, pixel: vec2<f32
     // dipped by up to 15 % across the band.
     let c = 1.0 - t_v;
     return ForestOnGround(mix(floor, crowns, w * c / max(1.0 - (1.0 - w) * c, 1e-4)), map);
+}
+
+// The share of the sky a forest floor sees through a Boolean stand of crowns of vertical
+// optical depth x (λ·a): the cosine-weighted mean over the hemisphere of the gap fraction
+// exp(-x / cos θ), 2·E3(x) (E3 the exponential integral; Nilson 1971). As the rational
+// exp(-x)·(1 + p·x) / (1 + (p + 1)·x + (p / 2)·x²), p = 1.57: exact at x = 0 with its slope
+// there (-2) and along its tail (2·exp(-x) / x), within 1.6 % of it for x from 0 to 6
+// (`lighting::floor_sky_share`, which it mirrors). The gap fraction at 60° alone, exp(-2x),
+// read 10 % under it where the floor sees half the sky and 30 % under where it sees a fifth.
+fn floor_sky_share(x: f32) -> f32 {
+    return exp(-x) * (1.0 + 1.57 * x) / (1.0 + 2.57 * x + 0.785 * x * x);
 }
 
 // Water (terrain.sea_level_m), flat: a Fresnel mirror of the sky, the sun's glitter on a

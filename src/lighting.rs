@@ -196,6 +196,16 @@ pub fn neighbour_occlusion(depth_m: f64, spacing_m: f64) -> f64 {
     1.0 / (1.0 + depth_m.max(0.0).powi(2) / spacing_m.powi(2).max(1e-12))
 }
 
+/// The share of the sky a forest floor sees through a Boolean stand of crowns of vertical
+/// optical depth `x` (λ·a): the cosine-weighted mean of the gap fraction exp(−x / cos θ) over
+/// the hemisphere, 2·E₃(x) (Nilson 1971), as the rational exp(−x)·(1 + p·x) / (1 + (p + 1)·x +
+/// (p / 2)·x²), p = 1.57, which is exact at x = 0 with its slope there (−2) and follows its
+/// tail 2·exp(−x) / x. Keep in sync with `floor_sky_share` in shaders/terrain.wgsl.
+pub fn floor_sky_share(x: f64) -> f64 {
+    let x = x.max(0.0);
+    (-x).exp() * (1.0 + 1.57 * x) / (1.0 + 2.57 * x + 0.785 * x * x)
+}
+
 /// Sky occlusion by the slope: (1 + n·z)/2 of the sky over ground of normal n (eq. 12).
 pub fn slope_occlusion(normal_z: f64) -> f64 {
     0.5 * (1.0 + normal_z.clamp(-1.0, 1.0))
@@ -219,6 +229,36 @@ mod tests {
 
     fn at(elevation_deg: f64) -> Lighting {
         lighting(&SunPosition { azimuth_deg: 180.0, elevation_deg })
+    }
+
+    /// 2·E₃(x) = ∫₀¹ 2μ·exp(−x/μ) dμ, by the midpoint rule on 20,000 steps.
+    fn hemisphere_gap_fraction(x: f64) -> f64 {
+        let n = 20_000;
+        (0..n).map(|i| (i as f64 + 0.5) / n as f64).map(|mu| 2.0 * mu * (-x / mu).exp()).sum::<f64>() / n as f64
+    }
+
+    #[test]
+    fn a_forest_floor_sees_the_sky_through_the_gaps_of_the_whole_hemisphere() {
+        // Known values of 2·E₃ (Abramowitz & Stegun, table 5.4: E₃(1) = 0.109692, E₃(0.5) =
+        // 0.221604), then against the integral from a sparse stand to a closed one.
+        assert!((hemisphere_gap_fraction(1.0) - 2.0 * 0.109692).abs() < 1e-5);
+        assert!((hemisphere_gap_fraction(0.5) - 2.0 * 0.221604).abs() < 1e-5);
+        assert_eq!(floor_sky_share(0.0), 1.0);
+        for k in 0..=60 {
+            let x = 0.1 * f64::from(k);
+            let exact = hemisphere_gap_fraction(x);
+            let share = floor_sky_share(x);
+            assert!((share / exact - 1.0).abs() < 0.016, "x = {x}: {share} against 2·E3 = {exact}");
+        }
+        // The gap fraction at 60° alone, exp(−2x), which it replaces, reads under it: 10.6 %
+        // where the floor sees half the sky, 30 % where it sees a fifth.
+        assert!((1.0 - (-0.7f64).exp() / hemisphere_gap_fraction(0.35) - 0.106).abs() < 0.002);
+        assert!((1.0 - (-1.6f64).exp() / hemisphere_gap_fraction(0.8) - 0.300).abs() < 0.002);
+        // Past a closed stand it falls away smoothly, never below zero.
+        assert!(floor_sky_share(40.0) > 0.0 && floor_sky_share(40.0) < 1e-17);
+        // The shader evaluates the same rational.
+        let shader = include_str!("../shaders/terrain.wgsl");
+        assert!(shader.contains("return exp(-x) * (1.0 + 1.57 * x) / (1.0 + 2.57 * x + 0.785 * x * x);"), "terrain.wgsl's floor_sky_share is not lighting::floor_sky_share");
     }
 
     #[test]
