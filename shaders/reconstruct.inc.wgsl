@@ -89,7 +89,8 @@ fn nearest_view(w: ViewWeights) -> u32 {
     return best;
 }
 
-// Coverage above which a texel counts as tree at mip level `lod` (see g_alpha_cut).
+// Coverage above which a texel counts as tree at mip level `lod` (see g_alpha_cut). The
+// billboards' tapered cards are fitted to it: keep in sync with src/lightfield/silhouette.rs.
 fn alpha_cut(lod: f32) -> f32 {
     return mix(0.5, 0.15, clamp(lod / 4.0, 0.0, 1.0));
 }

@@ -6,13 +6,15 @@
 //! Coordinates are the view's right and up axes in its plane with the bounding radius 1; row 0
 //! of a level is its top. A bilinear sample reads the texels whose centres lie within one texel
 //! of it, so a texel at column x, row y can make a sample read as tree anywhere in the square
-//! [x − ½, x + 1½] × [y − ½, y + 1½] of texel edges (its *reach*). A sample outside every
-//! covered texel's reach mixes only texels below the cut, so it is below the cut too.
+//! [x − ½, x + 1½] × [y − ½, y + 1½] of texel edges (its *reach*): a sample outside every
+//! covered texel's reach mixes only texels below the cut, so it is below the cut too. The boxes
+//! grow each covered texel by its whole reach; the tapered cards follow the filter itself
+//! (`ReadableRows`), which reaches the cut well inside it.
 
 use bytemuck::{Pod, Zeroable};
 
-/// The lowest coverage any mip level counts as tree: `alpha_cut` in shaders/impostor.wgsl
-/// falls from 0.5 at level 0 to 0.15 from level 4 on. In 8-bit levels, rounded down.
+/// The lowest coverage any mip level counts as tree: `alpha_cut` falls from 0.5 at level 0
+/// to 0.15 from level 4 on. In 8-bit levels, rounded down.
 pub(crate) const LOWEST_ALPHA_CUT: u8 = 38;
 
 /// Where one mip level of one view (`side`² RGBA8 texels) can read as tree: the range of its
@@ -40,8 +42,8 @@ fn plane_at(t: f32, side: usize) -> f32 {
     (2.0 * t / side as f32 - 1.0).clamp(-1.0, 1.0)
 }
 
-/// Coverage above which a texel counts as tree at mip level `lod`: the shaders' `alpha_cut`
-/// (shaders/reconstruct.inc.wgsl), falling from 0.5 at level 0 to 0.15 from level 4 on.
+/// Coverage above which a texel counts as tree at mip level `lod`, falling from 0.5 at level 0
+/// to 0.15 from level 4 on. Keep in sync with `alpha_cut` in shaders/reconstruct.inc.wgsl.
 pub fn alpha_cut(lod: f32) -> f32 {
     0.5 + (0.15 - 0.5) * (lod / 4.0).clamp(0.0, 1.0)
 }
@@ -139,12 +141,12 @@ fn reach_along_row(profile: &[f32], cut: f32) -> Option<(f32, f32)> {
 
 /// A distant billboard's card for a view read at a mip level or the next (`whole_level` picks
 /// one per pixel): a trapezoid in the view's plane holding where both levels' filtered
-/// coverage reaches the cut, so every pixel the billboard can show lies on it. Its bottom edge lies at up = `y[0]` and
-/// runs right from `x[0]` to `x[1]`, its top edge at `y[1]` from `x[2]` to `x[3]`. A conifer's
-/// silhouette is near a triangle, so its card is about half the box's area, and a software
-/// rasteriser pays for the box's corners as much as for the tree. Empty (zero area, every
-/// value 0) when neither level holds tree. Keep in sync with `TaperedCard` in
-/// shaders/lightfield.inc.wgsl.
+/// coverage reaches the cut, so every pixel the billboard can show lies on it. Its bottom edge
+/// lies at up = `y[0]` and runs right from `x[0]` to `x[1]`, its top edge at `y[1]` from `x[2]`
+/// to `x[3]`. A conifer's silhouette is near a triangle, so its card is well under the box's
+/// area, and a software rasteriser pays for the box's empty corners as much as for the tree.
+/// Empty (zero area, every value 0) when neither level holds tree. Keep in sync with
+/// `TaperedCard` in shaders/lightfield.inc.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct TaperedCard {
@@ -194,9 +196,9 @@ impl TaperedCard {
 }
 
 /// The left side of a card whose rows run from `y0` to `y1`, over a box of the regions whose
-/// left side is at `x0`: its x at the bottom (a) and at the top (b), both within
-/// the square, with every point of `corners` (x, y) on its right, and a + b (so the area the side
-/// cuts off) the largest. The ends may lie left of the box: a base wider than the box's lets a
+/// left side is at `x0`: its x at the bottom (a) and at the top (b), both within the square,
+/// with every point of `corners` (x, y) on its right, and a + b (so the area the side cuts
+/// off) the largest. The ends may lie left of the box: a base wider than the box's lets a
 /// conifer's sides lean in. Each point asks (1 − t)·a + t·b ≤ x at t = (y − y0) / (y1 − y0),
 /// so for a given a the largest b is a minimum of lines in a, falling as a grows; a + b(a) is
 /// concave, and it is searched over the a that leave b within the square. The box's own side
@@ -364,6 +366,16 @@ mod tests {
         // Nothing at the cut: no area.
         let faint = level(8, |_, _| 30);
         assert_eq!(TaperedCard::fit(&[&ReadableRows::of(&faint, 8, 0.15)]).area(), 0.0);
+    }
+
+    #[test]
+    fn the_cut_is_the_shaders() {
+        for (lod, cut) in [(0.0, 0.5), (2.0, 0.325), (4.0, 0.15), (9.0, 0.15)] {
+            assert!((alpha_cut(lod) - cut).abs() < 1e-6, "level {lod}: {}", alpha_cut(lod));
+        }
+        let shader = include_str!("../../shaders/reconstruct.inc.wgsl");
+        assert!(shader.contains("return mix(0.5, 0.15, clamp(lod / 4.0, 0.0, 1.0));"), "reconstruct.inc.wgsl's alpha_cut is not silhouette::alpha_cut");
+        assert!(LOWEST_ALPHA_CUT as f32 / 255.0 <= alpha_cut(9.0));
     }
 
     #[test]
