@@ -13,9 +13,9 @@ struct ViewFrame {
 @group(2) @binding(1) var lf_data: texture_2d_array<f32>;
 @group(2) @binding(2) var lf_sampler: sampler;
 @group(2) @binding(3) var<storage, read> lf_views: array<ViewFrame>;
-// Per view, then per mip level: where the level can read as tree, in the view's plane
+// Per view, then per mip level: the box where the level can read as tree, in the view's plane
 // (bounding radius 1): right from x to y, up from z to w; empty (x > y) for none
-// (`silhouette_extent` in src/lightfield/textures.rs).
+// (`silhouette_extent` in src/lightfield/silhouette.rs). The near and mid trees' cards extrude it.
 @group(2) @binding(4) var<storage, read> lf_extents: array<vec4<f32>>;
 
 // Per view, then per mip level: the card a distant billboard of that level is drawn on, a
